@@ -1,8 +1,45 @@
-"""fpse-lab: record, identify and model free-piston Stirling engine experiments."""
+"""fpse-lab: record, identify and model free-piston Stirling engine experiments.
 
+The public API (``import fpse_lab as fl``) is re-exported here from the application layer
+(``fpse_lab.app``); names are imported on first use, so ``import fpse_lab`` stays fast and
+the command line does not pay for what it does not run.
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
 from importlib.metadata import PackageNotFoundError, version as _version
+from typing import TYPE_CHECKING, Any
 
 try:
     __version__ = _version("fpse-lab")
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0+unknown"
+
+#: public name -> module that defines it (filled in as the application layer grows)
+_PUBLIC: dict[str, str] = {
+    "UserError": "fpse_lab.errors",
+}
+
+if TYPE_CHECKING:  # the static view of the lazy names, for type checkers and IDEs
+    from fpse_lab.errors import UserError
+
+__all__ = ["__version__", "plots", *_PUBLIC]
+
+
+_SUBMODULES = {"plots"}  # public subpackages, imported on first use: fl.plots.identify_report(...)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _SUBMODULES:
+        return import_module(f"fpse_lab.{name}")
+    module = _PUBLIC.get(name)
+    if module is None:
+        raise AttributeError(f"module 'fpse_lab' has no attribute {name!r}")
+    value = getattr(import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

@@ -39,7 +39,7 @@ from fpse_lab.analysis.segment import (
 )
 from fpse_lab.analysis.spectrum import noise_std, spectral_peak
 from fpse_lab.errors import UserError
-from fpse_lab.runs.channel import Channel
+from fpse_lab.analysis.channel import Channel
 
 LENGTH_UNITS = {"m", "mm", "um", "µm", "μm", "in", "mil"}
 MAX_WINDOW_PERIODS = 50  # of a limit cycle or growth, read for its amplitude and frequency

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fpse_lab.jsonio import finite_or_none  # noqa: F401  (re-exported for analysis modules)
+
 
 class NotIdentifiable(ValueError):
     """An estimator cannot work on this record (too few peaks, no convergence, ...).
@@ -69,11 +71,3 @@ class ModeEstimate:
 def _stderr(gradient: np.ndarray, cov: np.ndarray) -> float:
     var = float(gradient @ cov @ gradient)
     return math.sqrt(var) if var >= 0 else math.nan
-
-
-def finite_or_none(value) -> float | None:
-    """A float for JSON, or None for NaN, infinity and None."""
-    if value is None:
-        return None
-    value = float(value)
-    return value if math.isfinite(value) else None

@@ -15,7 +15,7 @@ import numpy as np
 
 from fpse_lab.analysis.decay import DampedSinusoid, model, pack
 from fpse_lab.analysis.segment import read_block_means
-from fpse_lab.runs.channel import Channel
+from fpse_lab.analysis.channel import Channel
 
 MAX_PLOT_POINTS = 20000
 

@@ -34,7 +34,7 @@ from scipy.signal import butter, find_peaks, sosfilt, sosfilt_zi, sosfreqz
 
 from fpse_lab.analysis.modal import NotIdentifiable
 from fpse_lab.analysis.spectrum import analytic_signal, noise_std
-from fpse_lab.runs.channel import Channel
+from fpse_lab.analysis.channel import Channel
 
 ON, OFF = 8.0, 3.0  # envelope thresholds, multiples of the band-passed noise std
 NOISE_BLOCK = 4096  # raw samples per noise estimate

@@ -56,6 +56,7 @@ import scipy.linalg
 from scipy.optimize import brentq
 
 from ..errors import UserError
+from ..jsonio import plain as json_safe
 from . import engine, magnetic, schmidt
 from .engine import EngineParams
 
@@ -986,21 +987,6 @@ def stability_report(setup, sweeps: Sequence[str] = (), plot=None) -> dict:
         plot_report(report, plot, p)
         report["plot"] = str(plot)
     return json_safe(report)
-
-
-def json_safe(obj):
-    """The report with numpy scalars as Python numbers and NaN / infinity as None (strict JSON)."""
-    if isinstance(obj, dict):
-        return {k: json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    return obj
 
 
 def sweep(model: SetupModel, sw: Sweep) -> dict:

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from fpse_lab.errors import UserError
-from fpse_lab.runs.channel import ArrayChannel
+from fpse_lab.analysis.channel import ArrayChannel
 
 _HEADER = re.compile(r"^\s*(?P<name>.*?)\s*(?:\[(?P<unit>[^\]]*)\])?\s*$")
 STEP_TOLERANCE = 0.05  # relative, per time step

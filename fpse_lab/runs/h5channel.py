@@ -1,4 +1,4 @@
-"""A sampled channel read lazily from an HDF5 dataset (see fpse_lab/runs/channel.py)."""
+"""A sampled channel read lazily from an HDF5 dataset (see fpse_lab/analysis/channel.py)."""
 
 from __future__ import annotations
 

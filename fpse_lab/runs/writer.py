@@ -11,13 +11,11 @@ disk.  If the process dies the file still says ``status = 'running'``;
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import socket
 import time
 import warnings
-from dataclasses import asdict, is_dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -25,6 +23,7 @@ import h5py
 import numpy as np
 
 from fpse_lab.errors import UserError
+from fpse_lab.jsonio import dumps
 
 # HDF5 1.10 file format: readable by 1.10 tools and still allows SWMR.  HDF5 2.0's "latest"
 # writes dimension scales with references that 1.10 cannot read.
@@ -48,20 +47,8 @@ def now_iso() -> str:
 
 
 def to_json(obj) -> str:
-    """JSON text of metadata, event details or results (numpy values and dataclasses allowed)."""
-
-    def default(o):
-        if isinstance(o, np.generic):
-            return o.item()
-        if isinstance(o, np.ndarray):
-            return o.tolist()
-        if is_dataclass(o) and not isinstance(o, type):
-            return asdict(o)
-        if isinstance(o, Path):
-            return str(o)
-        raise TypeError(f"{type(o).__name__} is not JSON serialisable")
-
-    return json.dumps(obj, default=default, ensure_ascii=False)
+    """JSON text of metadata, event details or results (``fpse_lab.jsonio.dumps``)."""
+    return dumps(obj)
 
 
 def chunk_length(sample_rate_hz: float | None) -> int:

@@ -12,7 +12,7 @@ import pytest
 from fpse_lab.analysis import fit
 from fpse_lab.errors import UserError
 from fpse_lab.model import engine
-from fpse_lab.runs.channel import ArrayChannel
+from fpse_lab.analysis.channel import ArrayChannel
 from fpse_lab.setupfile import load_setup
 
 CONFIGS = Path(__file__).parents[2] / "configs"

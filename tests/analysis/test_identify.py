@@ -10,7 +10,7 @@ import pytest
 from fpse_lab.analysis.identify import NaNHoleWarning, displacement_channels, format_text, identify
 from fpse_lab.analysis.methods import METHODS, analyze_decay
 from fpse_lab.errors import UserError
-from fpse_lab.runs.channel import ArrayChannel
+from fpse_lab.analysis.channel import ArrayChannel
 
 FS = 1000.0
 

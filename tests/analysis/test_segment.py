@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from fpse_lab.analysis.segment import find_segments, read_block_means, release_index
-from fpse_lab.runs.channel import ArrayChannel
+from fpse_lab.analysis.channel import ArrayChannel
 
 FS = 2000.0
 

@@ -1,5 +1,8 @@
 """What a sampled channel looks like to analysis code, wherever it was read from.
 
+The protocol belongs to analysis (it is what analysis reads); ``fpse_lab.runs`` implements it
+for HDF5 run files (``H5Channel``) and CSV exports (``ArrayChannel``).
+
 A channel is a uniformly sampled 1-D signal: ``name``, ``units``, ``sample_rate_hz``, the
 time of its first sample ``t0_s`` and ``read(start, stop)`` returning samples as float64.
 HDF5 run channels read lazily from disk (so a one-hour run can be processed in chunks);

@@ -1,4 +1,9 @@
-"""Exceptions raised by the hardware layer."""
+"""Exceptions raised by the hardware layer.
+
+Every failure of an instrument is a `DriverError`; the command line prints its message as one
+``error:`` line. Subclasses say what kind of failure it was, so a caller can react (the
+acquisition loop ends a run ``failed`` on any of them).
+"""
 
 
 class DriverError(Exception):
@@ -14,3 +19,23 @@ class ConfigError(DriverError, ValueError):
 
     The message names the argument and the offending value.
     """
+
+
+class CommError(DriverError):
+    """No valid reply from an instrument, even after resynchronising and retrying."""
+
+
+class IdentityError(DriverError):
+    """The instrument that answered ``*IDN?`` is not the one the setup names."""
+
+
+class TecFault(DriverError):
+    """The TEC controller reports a fault, or behaves like one (output tripped, runaway).
+
+    ``flags`` are the decoded condition flags (vocabulary of `drivers.tec.dialect.FLAGS`)
+    that describe the fault; the message says in words what happened.
+    """
+
+    def __init__(self, message: str, flags: tuple[str, ...] = ()) -> None:
+        super().__init__(message)
+        self.flags = tuple(flags)

@@ -125,11 +125,19 @@ class Calibration(Strict):
     """The probe's calibration sheet: output voltage against gap, and the branch used."""
 
     side: Literal["near", "far"]
-    gap_m: list[float] = Field(min_length=4)
-    volts: list[float] = Field(min_length=4)
+    gap_m: list[float] = Field([], min_length=4)
+    volts: list[float] = Field([], min_length=4)
+    file: str | None = Field(None, description="CSV calibration sheet (columns gap_m|gap_mm|gap_um, volts), "
+                             "instead of gap_m/volts; relative to the setup file's folder")
+    peak_v: Annotated[float, Field(gt=0, le=100)] | None = Field(
+        None, description="probe output at the optical peak measured in situ, V: rescales the sheet (gain normalisation)")
 
     @model_validator(mode="after")
     def _lengths(self):
+        if self.file is not None and (self.gap_m or self.volts):
+            raise ValueError("give either file or gap_m/volts, not both")
+        if self.file is None and len(self.gap_m) < 4:
+            raise ValueError("give gap_m and volts (at least 4 points each) or a calibration file")
         if len(self.gap_m) != len(self.volts):
             raise ValueError(f"gap_m has {len(self.gap_m)} points but volts has {len(self.volts)}")
         return self
@@ -139,11 +147,13 @@ class Sensor(Strict):
     backend: Literal["sim", "nidaqmx", "serial"]
     channel: str = Field("sim/ai0", description="DAQ channel (Dev1/ai0) or serial port (/dev/ttyUSB0)")
     sample_rate_hz: Annotated[float, Field(gt=0, le=1e6)]
-    range_v: tuple[float, float] = Field((-10.0, 10.0), description="DAQ input range, V (nidaqmx)")
+    range_v: tuple[float, float] = Field((0.0, 5.0), description="DAQ input range, V (nidaqmx; the probe outputs 0-5 V)")
     baud_rate: Annotated[int, Field(gt=0)] = 115200
     standoff_m: Positive = Field(description="probe-to-target gap with the piston at rest, m")
     direction: Literal[1, -1] = Field(1, description="displacement = direction * (standoff_m - gap): +1 when motion toward the probe is positive")
     calibration: Calibration
+    terminal_config: Literal["rse", "nrse", "differential", "pseudo_differential"] = Field(
+        "differential", description="DAQ input terminal configuration (nidaqmx): differential avoids the probe's ground loop")
 
 
 class SteinhartHart(Strict):
@@ -158,6 +168,16 @@ class Beta(Strict):
     r0_ohm: Positive
     t0_c: float = 25.0
     beta_k: Positive
+
+
+class Rtd(Strict):
+    """Platinum RTD, Callendar-Van Dusen (IEC 60751: R = R0 (1 + a t + b t^2 [+ c (t - 100) t^3 below 0 C]))."""
+
+    model: Literal["rtd"]
+    r0_ohm: Annotated[float, Field(gt=0, le=1e4)] = Field(100.0, description="resistance at 0 C, ohm (Pt100: 100)")
+    a: Annotated[float, Field(gt=0, le=1e-2)] = Field(3.9083e-3, description="A, 1/C (IEC 60751: 3.9083e-3)")
+    b: Annotated[float, Field(ge=-1e-5, le=1e-5)] = Field(-5.775e-7, description="B, 1/C^2 (IEC 60751: -5.775e-7)")
+    c: Annotated[float, Field(ge=-1e-10, le=1e-10)] = Field(-4.183e-12, description="C, 1/C^4, below 0 C only (IEC 60751: -4.183e-12)")
 
 
 class TecLimits(Strict):
@@ -179,13 +199,29 @@ class Tec(Strict):
     baud_rate: Annotated[int, Field(gt=0)] | None = Field(None, description="serial baud rate (default: the dialect's)")
     setpoint_c: float = Field(description="hot-end setpoint held during the run, degC")
     limits: TecLimits
-    thermistor: SteinhartHart | Beta = Field(discriminator="model")
+    thermistor: SteinhartHart | Beta | Rtd = Field(discriminator="model")
     poll_interval_s: Annotated[float, Field(gt=0, le=60)] = 0.5
+    load: Literal["heater", "peltier"] = Field(
+        "heater", description="what the TEC output drives: a resistive heater (heat-only drive) or a Peltier module")
+    setpoint_margin_c: Annotated[float, Field(ge=0, le=100)] = Field(
+        5.0, description="a setpoint stays this far below limits.max_c (the instrument's high-temperature trip), degC")
+    visa_library: str | None = Field(
+        None, description="VISA backend: '@py' (pyvisa-py), 'path/to/device.yaml@sim' (pyvisa-sim); default: the system's")
+    max_rise_c_per_min: Annotated[float, Field(gt=0, le=1000)] | None = Field(
+        60.0, description="a run fails (thermal runaway) when the hot end rises faster than this, degC/min (None: unchecked)")
+    timeout_s: Annotated[float, Field(gt=0, le=60)] = Field(2.0, description="reply timeout of one TEC query, s")
 
     @model_validator(mode="after")
     def _setpoint(self):
         if not self.limits.min_c <= self.setpoint_c <= self.limits.max_c:
             raise ValueError(f"setpoint_c {self.setpoint_c} is outside limits [{self.limits.min_c}, {self.limits.max_c}]")
+        return self
+
+    @model_validator(mode="after")
+    def _margin(self):
+        if self.setpoint_c > self.limits.max_c - self.setpoint_margin_c:
+            raise ValueError(f"setpoint_c {self.setpoint_c} is within setpoint_margin_c {self.setpoint_margin_c} of the "
+                             f"high-temperature trip limits.max_c {self.limits.max_c}")
         return self
 
 
@@ -208,6 +244,14 @@ class Thermal(Strict):
     ki_a_per_k_s: NonNegative = Field(0.05, description="controller integral gain, A/(K s)")
 
 
+class TecFaultSpec(Strict):
+    """A fault the simulated TEC controller develops during a run (on the real driver path)."""
+
+    time_s: Annotated[float, Field(ge=0, le=1e6)] = Field(description="when, s since the start of the run")
+    kind: Literal["sensor_open", "sensor_short", "output_trip", "comm_loss", "garbled_reply", "late_reply"] = Field(
+        description="sensor_open/sensor_short/output_trip/comm_loss end the run failed; garbled_reply/late_reply are survived")
+
+
 class Sim(Strict):
     seed: int = 0
     plucks: list[Pluck] = [Pluck(time_s=1.0, amplitude_m=0.002)]
@@ -215,6 +259,7 @@ class Sim(Strict):
     adc_range_v: tuple[float, float] = (-10.0, 10.0)
     adc_bits: Annotated[int, Field(ge=8, le=32)] = 16
     thermal: Thermal = Thermal()
+    tec_faults: list[TecFaultSpec] = Field([], description="faults injected into the simulated TEC controller")
 
 
 class RampStep(Strict):

@@ -14,10 +14,20 @@ between points and has zero slope at the peak. The gap is recovered from a volta
 branch only, the ``side`` the probe is operated on, by inverting that same interpolant
 exactly (bisection inside the bracketing interval, where it is monotone), so
 ``gap_from_volts(volts_from_gap(g)) == g`` to rounding on the chosen side.
-Outside the calibrated range the answer is NaN: nothing is extrapolated.
+Outside the calibrated range the answer is NaN: nothing is extrapolated, and the reader
+counts such samples (`PhiltecProbe.out_of_range_count`), and those on the ADC's rails
+(`PhiltecProbe.rail_count`), so a run can say how many it lost.
+
+Philtec's set-up procedure normalises the gain so that the optical peak reads the sheet's
+peak voltage; where the peak measured in situ differs, `PhiltecCalibration.rescaled` scales
+the sheet's voltages by measured/sheet peak (the chart's shape in gap is the probe's
+optics, its scale the gain). A sheet can be read from a CSV file (`PhiltecCalibration.from_csv`).
 """
 
 from __future__ import annotations
+
+import csv
+from pathlib import Path
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
@@ -27,6 +37,10 @@ from drivers.errors import ConfigError
 
 SIDES = ("near", "far")
 _BISECTIONS = 60  # halves the bracketing interval below double precision
+#: a standoff where the chart's slope is below this fraction of the side's steepest slope is
+#: refused: near the optical peak the output hardly changes with gap (no sensitivity)
+MIN_SLOPE_FRACTION = 0.1
+_GAP_UNITS = {"gap_m": 1.0, "gap_mm": 1e-3, "gap_um": 1e-6}
 
 
 class PhiltecCalibration:
@@ -106,6 +120,90 @@ class PhiltecCalibration:
         volts = peak_v * (a + b) * x**a / (b + a * x ** (a + b))
         return cls(gap, volts, side)
 
+    @classmethod
+    def from_csv(cls, path, side: str) -> PhiltecCalibration:
+        """Read a calibration sheet from a CSV file.
+
+        The first non-comment row is the header: a gap column named ``gap_m``, ``gap_mm``
+        or ``gap_um`` (the unit) and a ``volts`` column, in either order; further columns
+        are ignored; lines starting with ``#`` and blank lines are skipped.
+
+        Parameters
+        ----------
+        path : str or Path
+            The CSV file.
+        side : {"near", "far"}
+            The branch the probe is operated on.
+
+        Returns
+        -------
+        PhiltecCalibration
+
+        Raises
+        ------
+        ConfigError
+            One line naming the file and the row (1-based line number) of any problem:
+            unreadable file, missing columns, a value that is not a finite number, too few
+            points, or a chart that is not monotonic on the chosen side.
+
+        Examples
+        --------
+        >>> import tempfile, os
+        >>> f = tempfile.NamedTemporaryFile("w", suffix=".csv", delete=False)
+        >>> _ = f.write("gap_mm,volts\\n0.5,4.0\\n1.0,3.0\\n1.5,2.0\\n2.0,1.0\\n"); f.close()
+        >>> PhiltecCalibration.from_csv(f.name, "far").gap_range_m
+        (0.0005, 0.002)
+        >>> os.unlink(f.name)
+        """
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8-sig")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{path}: cannot read the calibration sheet: {exc}") from None
+        rows = [(i, row) for i, row in enumerate(csv.reader(text.splitlines()), start=1)
+                if row and any(cell.strip() for cell in row) and not row[0].lstrip().startswith("#")]
+        if not rows:
+            raise ConfigError(f"{path}: the calibration sheet is empty")
+        line, header = rows[0]
+        names = [cell.strip().lower() for cell in header]
+        gap_col = next((k for k, name in enumerate(names) if name in _GAP_UNITS), None)
+        if gap_col is None or "volts" not in names:
+            raise ConfigError(f"{path}: row {line}: the header must name a gap column "
+                              f"({', '.join(_GAP_UNITS)}) and a volts column, got {header!r}")
+        volt_col, scale = names.index("volts"), _GAP_UNITS[names[gap_col]]
+        gap, volts = [], []
+        for line, row in rows[1:]:
+            try:
+                g, v = float(row[gap_col]), float(row[volt_col])
+            except (IndexError, ValueError):
+                raise ConfigError(f"{path}: row {line}: expected numbers in columns {names[gap_col]!r} and "
+                                  f"'volts', got {row!r}") from None
+            if not (np.isfinite(g) and np.isfinite(v)):
+                raise ConfigError(f"{path}: row {line}: {row!r} is not finite")
+            gap.append(g * scale)
+            volts.append(v)
+        try:
+            return cls(gap, volts, side)
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: {exc} (data rows start at row {rows[1][0] if len(rows) > 1 else line})") from None
+
+    def rescaled(self, peak_v: float) -> PhiltecCalibration:
+        """The same chart with its voltages scaled so that the optical peak reads ``peak_v``.
+
+        Raises
+        ------
+        ConfigError
+            ``peak_v`` not finite and > 0.
+        """
+        if not (np.isfinite(peak_v) and peak_v > 0):
+            raise ConfigError(f"peak_v must be a finite voltage > 0, got {peak_v!r}")
+        return PhiltecCalibration(self.gap_m, self.volts * (peak_v / self.peak_v), self.side)
+
+    def slope_v_per_m(self, gap_m):
+        """The chart's slope dV/dgap at ``gap_m``, V/m (the PCHIP's derivative)."""
+        g = np.asarray(gap_m, dtype=np.float64)
+        return _like(self._curve.derivative()(g), g)
+
     def volts_from_gap(self, gap_m):
         """Output voltage at ``gap_m`` (whole chart, both sides); NaN outside the chart."""
         g = np.asarray(gap_m, dtype=np.float64)
@@ -147,7 +245,11 @@ class PhiltecProbe:
 
     The target's displacement from rest is ``direction * (standoff_m - gap)``: with
     ``direction=+1`` a target moving towards the probe tip (gap shrinking) is a positive
-    displacement. ``standoff_m`` is the rest gap and must lie on the calibration's side.
+    displacement. ``standoff_m`` is the rest gap and must lie on the calibration's side, where
+    the chart's slope is at least ``min_slope_fraction`` of the side's steepest (not at the
+    optical peak). ``out_of_range_count`` and ``rail_count`` count, since construction, the
+    samples that fell outside the chart (NaN displacement) and those on the ADC's rails
+    (within two codes of the input range's ends, for inputs that say their ``range_v``).
     """
 
     def __init__(
@@ -156,6 +258,7 @@ class PhiltecProbe:
         calibration: PhiltecCalibration,
         standoff_m: float,
         direction: int = +1,
+        min_slope_fraction: float = MIN_SLOPE_FRACTION,
     ) -> None:
         if direction not in (+1, -1):
             raise ConfigError(f"direction must be +1 or -1, got {direction!r}")
@@ -165,8 +268,28 @@ class PhiltecProbe:
                 f"standoff_m = {standoff_m!r} m is outside the {calibration.side} side of the "
                 f"calibration ({lo!r} .. {hi!r} m)"
             )
+        side = np.linspace(lo, hi, 2001)
+        steepest = float(np.max(np.abs(calibration.slope_v_per_m(side))))
+        slope = abs(float(calibration.slope_v_per_m(standoff_m)))
+        if slope < min_slope_fraction * steepest:
+            raise ConfigError(
+                f"standoff_m = {standoff_m!r} m is too close to the optical peak ({calibration.peak_gap_m!r} m): "
+                f"the chart's slope there is {slope * 1e-3:.3g} mV/um, under {min_slope_fraction:g} of the "
+                f"{calibration.side} side's steepest {steepest * 1e-3:.3g} mV/um; move the probe"
+            )
         self.ai, self.calibration = ai, calibration
         self.standoff_m, self.direction = float(standoff_m), int(direction)
+        self.slope_v_per_m = slope
+        range_v = getattr(ai, "range_v", None)
+        lsb = getattr(ai, "lsb_v", None)
+        if range_v is not None:
+            tol = 2.0 * lsb if lsb else 1e-4 * (range_v[1] - range_v[0])
+            self._rails: tuple[float, float] | None = (range_v[0] + tol, range_v[1] - tol)
+        else:
+            self._rails = None
+        self.out_of_range_count = 0  # samples outside the chart's side (displacement NaN)
+        self.rail_count = 0  # samples on the ADC's rails (clipped input)
+        self.samples_read = 0
 
     @property
     def sample_rate_hz(self) -> float:
@@ -183,6 +306,10 @@ class PhiltecProbe:
         """The next ``n`` samples: (volts, displacement_m); NaN where off the calibration."""
         volts = self.ai.read(n)
         gap = self.calibration.gap_from_volts(volts)
+        self.samples_read += volts.size
+        self.out_of_range_count += int(np.count_nonzero(np.isnan(gap)))
+        if self._rails is not None:
+            self.rail_count += int(np.count_nonzero((volts <= self._rails[0]) | (volts >= self._rails[1])))
         return volts, self.direction * (self.standoff_m - gap)
 
     def close(self) -> None:

@@ -1,5 +1,6 @@
 # pyvisa-sim device file: ILX Lightwave LDT-5948 over RS-232 (drivers/tec/ilx.py).
-# Every non-query command is answered "Ready" (as the LDT-5900 does on its serial port).
+# Every non-query command is answered "Ready" (as the LDT-5900 does on its serial port), and so
+# is a query it does not understand.  Static readings; the settings read back what was written.
 spec: "1.0"
 devices:
   ldt5948:
@@ -15,12 +16,18 @@ devices:
         r: "24.991"
       - q: "MEAS:ITE?"
         r: "0.250"
-      - q: "LIMIT:TEMP:LOW?"
-        r: "0.000"
-      - q: "LIMIT:TEMP:HIGH?"
-        r: "330.000"
-      - q: "LIMIT:ITE:HIGH?"
-        r: "5.000"
+      - q: "MEAS:VTE?"
+        r: "1.000"
+      - q: "COND?"
+        r: "512"
+      - q: "MODE?"
+        r: "T"
+      - q: "MODE T"
+        r: "Ready"
+      - q: "CONST:RTD?"
+        r: "3.90830,-5.77500,-4.18300,100.000"
+      - q: "CONST:THERM?"
+        r: "1.12500,2.34700,0.85500"
     properties:
       setpoint:
         default: 25.0
@@ -45,6 +52,36 @@ devices:
         specs:
           valid: [0, 1]
           type: int
+      low_limit:
+        default: 0.0
+        getter:
+          q: "LIMIT:TEMP:LOW?"
+          r: "{:.3f}"
+        setter:
+          q: "LIMIT:TEMP:LOW {:f}"
+          r: "Ready"
+        specs:
+          type: float
+      high_limit:
+        default: 330.0
+        getter:
+          q: "LIMIT:TEMP:HIGH?"
+          r: "{:.3f}"
+        setter:
+          q: "LIMIT:TEMP:HIGH {:f}"
+          r: "Ready"
+        specs:
+          type: float
+      current_limit:
+        default: 5.0
+        getter:
+          q: "LIMIT:ITE:HIGH?"
+          r: "{:.3f}"
+        setter:
+          q: "LIMIT:ITE:HIGH {:f}"
+          r: "Ready"
+        specs:
+          type: float
 resources:
   ASRL1::INSTR:
     device: ldt5948

@@ -1,4 +1,6 @@
 # pyvisa-sim device file: Thorlabs TED4015 over USB-TMC (drivers/tec/thorlabs.py).
+# Every write is "<command>;:SYST:ERR?": pyvisa-sim splits it at ";", the command is silent and
+# :SYST:ERR? answers '+0,"No error"', as the driver checks it.
 spec: "1.0"
 devices:
   ted4015:
@@ -9,22 +11,25 @@ devices:
     error:
       error_queue:
         - q: "SYST:ERR?"
-          default: '0,"No error"'
-          command_error: '-100,"Command error"'
+          default: '+0,"No error"'
+          command_error: '-113,"Undefined header"'
     dialogues:
       - q: "*IDN?"
-        r: "Thorlabs,TED4015,M00463911,2.0.0"
+        r: "THORLABS,TED4015,M00463911,2.0.0"
       - q: "UNIT:TEMP C"
+      - q: "SOUR:FUNC TEMP"
+      - q: ":SYST:ERR?"
+        r: '+0,"No error"'
+      - q: "SOUR:FUNC?"
+        r: "TEMP"
       - q: "MEAS:TEMP?"
         r: "+2.498700E+01"
       - q: "MEAS:CURR?"
         r: "+1.250000E-01"
-      - q: "SOUR:TEMP:LIM:LOW?"
-        r: "+0.000000E+00"
-      - q: "SOUR:TEMP:LIM:UPP?"
-        r: "+3.400000E+02"
-      - q: "SOUR:CURR:LIM?"
-        r: "+4.500000E+00"
+      - q: "MEAS:VOLT?"
+        r: "+5.000000E-01"
+      - q: "STAT:MEAS:COND?"
+        r: "0"
     properties:
       setpoint:
         default: 25.0
@@ -47,6 +52,33 @@ devices:
         specs:
           valid: [0, 1]
           type: int
+      low_limit:
+        default: 0.0
+        getter:
+          q: "SOUR:TEMP:LIM:LOW?"
+          r: "{:+.6E}"
+        setter:
+          q: "SOUR:TEMP:LIM:LOW {:f}C"
+        specs:
+          type: float
+      high_limit:
+        default: 340.0
+        getter:
+          q: "SOUR:TEMP:LIM:UPP?"
+          r: "{:+.6E}"
+        setter:
+          q: "SOUR:TEMP:LIM:UPP {:f}C"
+        specs:
+          type: float
+      current_limit:
+        default: 4.5
+        getter:
+          q: "SOUR:CURR:LIM?"
+          r: "{:+.6E}"
+        setter:
+          q: "SOUR:CURR:LIM {:f}"
+        specs:
+          type: float
 resources:
   USB0::0x1313::0x8048::M00463911::INSTR:
     device: ted4015

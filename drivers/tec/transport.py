@@ -1,9 +1,11 @@
 """Message transports for instrument dialects: VISA, a serial port, an in-process emulator.
 
 A transport moves whole messages (strings without terminators); it knows nothing of the
-instrument. ``write`` sends, ``read`` returns the next reply, ``query`` is write then read.
-Every failure (timeout, closed port, VISA error) is raised as `DriverError` naming the
-resource, so callers handle one exception type whatever the backend.
+instrument. ``write`` sends, ``read`` returns the next reply, ``query`` is write then read,
+``flush`` discards whatever input is waiting (stale or late replies) so that the next read
+is the answer to the next query. Every failure (timeout, closed port, VISA error) is raised
+as `DriverError` naming the resource, so callers handle one exception type whatever the
+backend.
 """
 
 from __future__ import annotations
@@ -24,13 +26,16 @@ class Transport(Protocol):
 
     def query(self, message: str) -> str: ...
 
+    def flush(self) -> None: ...
+
     def close(self) -> None: ...
 
 
 class Emulator(Protocol):
-    """An in-process instrument: ``handle(command)`` returns the reply, or None for none."""
+    """An in-process instrument: ``handle(message)`` returns its replies (None: no reply;
+    a list: several, e.g. a late reply followed by the current one)."""
 
-    def handle(self, command: str) -> str | None: ...
+    def handle(self, command: str) -> str | list[str] | None: ...
 
 
 def pyvisa_sim_library(name: str) -> str:
@@ -68,7 +73,8 @@ class VisaTransport(_QueryMixin):
         import pyvisa
 
         self.resource_name = resource_name
-        self._errors = (pyvisa.errors.Error, OSError, ValueError)
+        self.timeout_ms = int(timeout_ms)
+        self._errors = (pyvisa.errors.Error, OSError, ValueError, NotImplementedError)
         try:
             self._rm = pyvisa.ResourceManager(visa_library or "")
             self._res = self._rm.open_resource(
@@ -93,6 +99,20 @@ class VisaTransport(_QueryMixin):
             return self._res.read().strip()
         except self._errors as exc:
             raise DriverError(f"{self.resource_name}: no reply ({exc})") from exc
+
+    def flush(self, max_messages: int = 16) -> None:
+        """Read and drop waiting replies (short timeout), at most ``max_messages``."""
+        try:
+            self._res.timeout = min(self.timeout_ms, 50)
+            for _ in range(max_messages):
+                self._res.read()
+        except self._errors:
+            pass
+        finally:
+            try:
+                self._res.timeout = self.timeout_ms
+            except self._errors:
+                pass
 
     def close(self) -> None:
         try:
@@ -142,7 +162,17 @@ class SerialTransport(_QueryMixin):
             raise DriverError(f"{self.port}: read failed: {exc}") from exc
         if not line.endswith(self._read_eol):
             raise DriverError(f"{self.port}: no reply (timed out, got {line!r})")
-        return line[: -len(self._read_eol)].decode(self._encoding).strip()
+        try:
+            return line[: -len(self._read_eol)].decode(self._encoding).strip()
+        except UnicodeDecodeError:
+            raise DriverError(f"{self.port}: garbled reply {line!r}") from None
+
+    def flush(self) -> None:
+        """Drop whatever input is waiting."""
+        try:
+            self.serial.reset_input_buffer()
+        except self._errors as exc:
+            raise DriverError(f"{self.port}: flush failed: {exc}") from exc
 
     def close(self) -> None:
         self.serial.close()
@@ -163,14 +193,20 @@ class LoopbackTransport(_QueryMixin):
     def write(self, message: str) -> None:
         self._check_open()
         reply = self.emulator.handle(message)
-        if reply is not None:
+        if isinstance(reply, str):
             self._replies.append(reply)
+        elif reply is not None:
+            self._replies.extend(reply)
 
     def read(self) -> str:
         self._check_open()
         if not self._replies:
             raise DriverError("emulator: no reply (timed out)")
         return self._replies.popleft()
+
+    def flush(self) -> None:
+        self._check_open()
+        self._replies.clear()
 
     def close(self) -> None:
         self._closed = True

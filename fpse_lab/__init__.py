@@ -19,9 +19,15 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 #: public name -> module that defines it (filled in as the application layer grows)
 _PUBLIC: dict[str, str] = {
     "UserError": "fpse_lab.errors",
+    "tec_read": "fpse_lab.app.tec",
+    "tec_set": "fpse_lab.app.tec",
+    "tec_off": "fpse_lab.app.tec",
+    "tec_list": "fpse_lab.app.tec",
+    "TecReading": "fpse_lab.app.tec",
 }
 
 if TYPE_CHECKING:  # the static view of the lazy names, for type checkers and IDEs
+    from fpse_lab.app.tec import TecReading, tec_list, tec_off, tec_read, tec_set
     from fpse_lab.errors import UserError
 
 __all__ = ["__version__", "plots", *_PUBLIC]

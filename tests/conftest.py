@@ -12,6 +12,7 @@ def pytest_addoption(parser):
     group = parser.getgroup("fpse-lab hardware")
     group.addoption("--tec-resource", default=None, help="VISA resource of a real TEC controller")
     group.addoption("--tec-dialect", default="arroyo", choices=["arroyo", "ilx", "thorlabs"])
+    group.addoption("--tec-baud", type=int, default=None, help="serial baud rate (default: the dialect's)")
     group.addoption("--daq-channel", default=None, help="NI-DAQmx channel with a Philtec probe on it")
 
 

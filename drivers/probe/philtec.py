@@ -27,6 +27,7 @@ optics, its scale the gain). A sheet can be read from a CSV file (`PhiltecCalibr
 from __future__ import annotations
 
 import csv
+import re
 from pathlib import Path
 
 import numpy as np
@@ -171,7 +172,7 @@ class PhiltecCalibration:
             raise ConfigError(f"{path}: row {line}: the header must name a gap column "
                               f"({', '.join(_GAP_UNITS)}) and a volts column, got {header!r}")
         volt_col, scale = names.index("volts"), _GAP_UNITS[names[gap_col]]
-        gap, volts = [], []
+        gap, volts, lines = [], [], [line for line, _ in rows[1:]]
         for line, row in rows[1:]:
             try:
                 g, v = float(row[gap_col]), float(row[volt_col])
@@ -185,7 +186,9 @@ class PhiltecCalibration:
         try:
             return cls(gap, volts, side)
         except ConfigError as exc:
-            raise ConfigError(f"{path}: {exc} (data rows start at row {rows[1][0] if len(rows) > 1 else line})") from None
+            index = re.search(r"\[(\d+)\]", str(exc))  # the table index the check names -> the file's row
+            where = f"row {lines[int(index.group(1))]}: " if index and int(index.group(1)) < len(lines) else ""
+            raise ConfigError(f"{path}: {where}{exc}") from None
 
     def rescaled(self, peak_v: float) -> PhiltecCalibration:
         """The same chart with its voltages scaled so that the optical peak reads ``peak_v``.

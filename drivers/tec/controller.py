@@ -454,9 +454,20 @@ class TECController:
     def _send(self, command: str) -> None:
         self._exchange(command, lambda: self._send_once(command))
 
+    def _drain_errors(self, max_reads: int = 10) -> None:
+        """Read the instrument's error queue until it is empty, so that the check after the
+        next write reports that write's error only (a trip queues one by itself)."""
+        d = self.dialect
+        for _ in range(max_reads):
+            reply = self.transport.query(d.error_query)
+            if d.error_ok(reply):
+                return
+            self._incident("tec_instrument_error", {"error_query": d.error_query, "reply": reply})
+
     def _send_once(self, command: str) -> None:
         d = self.dialect
         if d.error_query is not None:
+            self._drain_errors()
             reply = self.transport.query(f"{command};{d.error_query}")
             if not d.error_ok(reply):
                 raise _Refused(f"{self.resource}: {command!r} was refused: {d.error_query} -> {reply!r}")

@@ -1,7 +1,8 @@
-"""Shared helpers for the driver tests: a settable clock and a recording transport."""
+"""Shared helpers for the driver tests: a settable clock, a recording transport, a controller."""
 
 import pytest
 
+from drivers.tec import TECController, TECEmulator
 from drivers.tec.transport import LoopbackTransport
 
 
@@ -25,6 +26,20 @@ class RecordingTransport(LoopbackTransport):
     def write(self, message: str) -> None:
         self.sent.append(message)
         super().write(message)
+
+
+def make_controller(dialect, clock, emulator_dialect=None, connect=True, configure=None, controller_kw=None, **emu_kw):
+    """An emulator, a recording transport and a controller on it (connected; configured if
+    ``configure`` is a dict of `TECController.configure` arguments)."""
+    emulator = TECEmulator(emulator_dialect or dialect, clock, **emu_kw)
+    transport = RecordingTransport(emulator)
+    tec = TECController(dialect, transport, clock=clock, sleep=lambda s: None, **(controller_kw or {}))
+    if connect:
+        tec.connect()
+    if configure is not None:
+        tec.configure(**configure)
+    transport.sent.clear()
+    return tec, transport, emulator
 
 
 @pytest.fixture

@@ -110,3 +110,62 @@ def test_probe_and_signal_argument_errors():
     signal = probe_signal(lambda t: np.full_like(t, 1.5e-3), cal, 1e-3)  # gap -0.5 mm
     with pytest.raises(DriverError, match="left the probe calibration"):
         signal(np.array([0.0, 0.1]))
+
+
+def test_standoff_at_the_optical_peak_is_refused():
+    cal = PhiltecCalibration.default_d_series("far")
+    ai = SimAnalogInput(lambda t: np.zeros_like(t), 100.0)
+    with pytest.raises(ConfigError, match=r"too close to the optical peak .* slope there is .* under 0.1 of"):
+        PhiltecProbe(ai, cal, cal.peak_gap_m + 2e-6)
+    probe = PhiltecProbe(ai, cal, 0.8e-3)
+    assert probe.slope_v_per_m == pytest.approx(abs(float(cal.slope_v_per_m(0.8e-3))))
+    # the slope is the PCHIP's derivative: compare with a central difference of the curve itself
+    h = 1e-7
+    assert float(cal.slope_v_per_m(0.8e-3)) == pytest.approx(
+        (cal.volts_from_gap(0.8e-3 + h) - cal.volts_from_gap(0.8e-3 - h)) / (2 * h), rel=1e-6)
+
+
+def test_samples_off_the_chart_and_on_the_rails_are_counted():
+    cal = PhiltecCalibration.default_d_series("far")
+    volts = np.array([3.0, 5.5, 0.0, 3.0, 9.9997, 12.0, -11.0, 2.0])  # 5.5 V: above the 5 V peak, off the chart
+    ai = SimAnalogInput(lambda t: volts[: t.size], 100.0, range_v=(-10.0, 10.0), bits=16)
+    probe = PhiltecProbe(ai, cal, 0.8e-3)
+    probe.start()
+    _, x = probe.read(8)
+    # off the far side's 0.19 .. 5 V: 5.5, 0.0, 9.9997 and the two clipped samples
+    assert probe.out_of_range_count == int(np.isnan(x).sum()) == 5
+    assert probe.rail_count == 3  # 9.9997 V (top code), 12 V and -11 V clipped
+    assert probe.samples_read == 8
+
+
+def test_peak_normalisation_rescales_the_sheet():
+    cal = PhiltecCalibration.default_d_series("far", peak_v=5.0)
+    measured = cal.rescaled(4.2)
+    assert measured.peak_v == pytest.approx(4.2) and measured.peak_gap_m == cal.peak_gap_m
+    np.testing.assert_allclose(measured.volts, cal.volts * 4.2 / 5.0)
+    # the same gap reads 0.84 of the voltage; converted back through the rescaled sheet, it is the same gap
+    assert measured.gap_from_volts(0.84 * cal.volts_from_gap(1.0e-3)) == pytest.approx(1.0e-3, abs=1e-12)
+    with pytest.raises(ConfigError, match="peak_v"):
+        cal.rescaled(0.0)
+
+
+def test_calibration_sheet_from_csv(tmp_path):
+    good = tmp_path / "sheet.csv"
+    good.write_text("# Philtec D12, serial 1234\nvolts,gap_um,note\n4.0,500,a\n3.0,1000,\n2.0,1500,\n1.0,2000,\n")
+    cal = PhiltecCalibration.from_csv(good, "far")
+    np.testing.assert_allclose(cal.gap_m, [0.5e-3, 1.0e-3, 1.5e-3, 2.0e-3])
+    np.testing.assert_allclose(cal.volts, FAR_V)
+    cases = {
+        "gap,volts\n1,2\n": r"row 1: the header must name a gap column",
+        "gap_mm,volts\n0.5,4.0\n1.0,three\n": r"row 3: expected numbers",
+        "gap_mm,volts\n0.5,4.0\n1.0,nan\n": r"row 3: .* is not finite",
+        "gap_mm,volts\n0.5,4.0\n1.0,3.0\n1.5,3.5\n2.0,1.0\n": r"row 4: the far side must fall strictly: volts\[2\] = 3.5 V",
+        "": "empty",
+    }
+    for i, (text, message) in enumerate(cases.items()):
+        path = tmp_path / f"bad{i}.csv"
+        path.write_text(text)
+        with pytest.raises(ConfigError, match=f"{path.name}: {message}" if message != "empty" else "empty"):
+            PhiltecCalibration.from_csv(path, "far")
+    with pytest.raises(ConfigError, match="missing.csv: cannot read the calibration sheet"):
+        PhiltecCalibration.from_csv(tmp_path / "missing.csv", "far")

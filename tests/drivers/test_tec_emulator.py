@@ -1,5 +1,5 @@
 """TECEmulator physics: exact first-order plant, PID settling with anti-windup, sensor noise,
-limit trips, and a clock that runs faster than real time."""
+limit trips, heat-only vs heat/cool drive of a heater, and a clock faster than real time."""
 
 import math
 
@@ -65,6 +65,8 @@ def test_result_does_not_depend_on_how_often_it_is_queried():
 def test_pid_heats_to_315_and_holds_within_the_current_limit(clock):
     emu = TECEmulator(THORLABS, clock, seed=7)
     tec = TECController(THORLABS, LoopbackTransport(emu), max_c=330.0)
+    tec.connect()
+    tec.configure(load="peltier")  # the TED4015 refuses a heater; the emulated plant is one anyway
     tec.set_setpoint_c(315.0)
     tec.output(True)
     temps, currents = [], []
@@ -81,8 +83,8 @@ def test_pid_heats_to_315_and_holds_within_the_current_limit(clock):
     assert tec.temperature_c() == pytest.approx(315.0, abs=0.1)
 
 
-def test_measurement_noise_comes_from_thermistor_resistance_noise(clock):
-    emu = TECEmulator(ARROYO, clock, initial_c=315.0, resistance_noise_rel=1e-3, seed=11)
+def test_measurement_noise_comes_from_sensor_resistance_noise(clock):
+    emu = TECEmulator(ARROYO, clock, initial_c=315.0, resistance_noise_rel=1e-3, seed=11, sensor=SEMITEC_104GT2)
     readings = np.array([float(emu.handle("TEC:T?")) for _ in range(2000)])
     r = SEMITEC_104GT2.resistance_ohm(315.0)
     t_of = SEMITEC_104GT2.temperature_c
@@ -103,7 +105,27 @@ def test_setpoint_outside_instrument_limits_is_ignored(clock):
     emu = TECEmulator(ARROYO, clock, high_limit_c=300.0)
     emu.handle("TEC:T 315")
     assert emu.handle("TEC:SET:T?") == "25.000"
-    assert emu.errors == ["setpoint 315.0 C outside limits, ignored"]
+    assert emu.errors == ["ignored: 'setpoint 315.0 C outside limits'"]
+    assert emu.handle("ERRSTR?") == "E-201"
+
+
+def test_pt100_reading_at_315_c(clock):
+    emu = TECEmulator(ARROYO, clock, initial_c=315.0, resistance_noise_rel=0.0)
+    assert float(emu.handle("TEC:T?")) == pytest.approx(315.0, abs=1e-3)
+    assert emu.sensor.resistance_ohm(315.0) == pytest.approx(217.381, abs=1e-3)
+
+
+def test_a_heater_on_heat_cool_drive_runs_away_and_heat_only_holds(clock):
+    # above the setpoint the loop asks for cooling: negative current, which a heater turns into heat
+    both = TECEmulator(ARROYO, clock, initial_c=250.0, setpoint_c=200.0, heatcool="BOTH", kp_a_per_k=0.5)
+    heat = TECEmulator(ARROYO, clock, initial_c=250.0, setpoint_c=200.0, heatcool="HEAT", kp_a_per_k=0.5)
+    for emu in (both, heat):
+        emu.handle("TEC:OUT 1")
+    clock.t = 200.0
+    t_inf = T_AMB + I_MAX**2 * R_H * R_TH  # full power, as if heating: 430 C
+    assert both.true_temperature_c() == pytest.approx(t_inf + (250.0 - t_inf) * math.exp(-(200.0 - 0.1) / TAU), abs=0.5)
+    assert both.current_a == -I_MAX  # runs away, "cooling" at full current
+    assert abs(heat.true_temperature_c() - 200.0) < 5.0 and 0.0 <= heat.current_a <= I_MAX  # heat-only: settles
 
 
 def test_clock_must_not_go_backwards(clock):

@@ -72,7 +72,7 @@ tec:
   thermistor: {model: rtd, r0_ohm: 100.0, a: 3.9083e-3, b: -5.775e-7, c: -4.183e-12}
   load: heater               # resistive heater: heat-only drive (Arroyo TEC:HEATCOOL HEAT)
   setpoint_margin_c: 5.0     # setpoints stay 5 C below the 350 C trip
-  max_rise_c_per_min: 60.0   # faster than the 81 W heater can heat the 150 J/K hot end: runaway
+  max_rise_c_per_min: 60.0   # faster is a fault (runaway, thermal shock); full power (8 A, 256 W) from cold is ~100 C/min: ramp
   poll_interval_s: 0.5
 
 sim:

@@ -4,7 +4,7 @@
     drivers.probe   Philtec probe calibration chart, reader, simulated probe output
     drivers.tec     TEC controllers: dialects, transports, controller, emulator, thermistors
     drivers/sims/   pyvisa-sim device files (YAML) for the dialects' protocol tests
-    drivers.errors  DriverError, LimitError, ConfigError
+    drivers.errors  DriverError, LimitError, ConfigError, CommError, IdentityError, TecFault
 
 Reference: docs/drivers.md.
 """

@@ -2,7 +2,11 @@
 
     from drivers.tec import TECController, ARROYO, VisaTransport
     tec = TECController(ARROYO, VisaTransport("ASRL3::INSTR", baud_rate=ARROYO.baud_rate,
-                                              write_termination=ARROYO.write_termination))
+                                              write_termination=ARROYO.write_termination),
+                        min_c=0.0, max_c=350.0)
+    tec.connect(); tec.configure(load="heater", current_limit_a=8.0, sensor=PT100_IEC60751)
+
+See docs/drivers.md for what each step sends and checks.
 """
 
 from drivers.tec.arroyo import ARROYO
@@ -10,7 +14,7 @@ from drivers.tec.controller import TECController, TECState
 from drivers.tec.dialect import Dialect
 from drivers.tec.ilx import ILX
 from drivers.tec.sim import HotEndPlant, TECEmulator
-from drivers.tec.thermistor import BetaThermistor, SteinhartHart
+from drivers.tec.thermistor import PT100_IEC60751, BetaThermistor, PlatinumRTD, SteinhartHart
 from drivers.tec.thorlabs import THORLABS
 from drivers.tec.transport import (
     LoopbackTransport,
@@ -24,6 +28,6 @@ DIALECTS = {d.name: d for d in (ARROYO, ILX, THORLABS)}
 
 __all__ = [
     "ARROYO", "ILX", "THORLABS", "DIALECTS", "Dialect", "TECController", "TECState",
-    "TECEmulator", "HotEndPlant", "SteinhartHart", "BetaThermistor", "Transport",
+    "TECEmulator", "HotEndPlant", "SteinhartHart", "BetaThermistor", "PlatinumRTD", "PT100_IEC60751", "Transport",
     "VisaTransport", "SerialTransport", "LoopbackTransport", "pyvisa_sim_library",
 ]

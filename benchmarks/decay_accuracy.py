@@ -1,21 +1,43 @@
-"""Accuracy of every decay method against the Cramer-Rao bound, on synthetic free decays.
+"""Accuracy of ``identify`` against the Cramer-Rao bound and against its peers, on synthetic plucks.
 
-Each record: offset 0.3, the mode A = 1, zeta, f_n with a random phase, a weak second mode
-(amplitude 0.05, the same zeta, 1.7 f_n, random phase, like a displacer seen by the piston's
-probe), white noise of std 1 / (sqrt(2) 10^(SNR/20)) (SNR = A^2 / (2 sigma^2) at the start),
-sampled at 1 kHz for two decay times (the time the envelope takes to reach the noise), at
-least 8 periods, at most 120 s. The bound is that of the model that made the data (two damped
-sinusoids plus offset, crb.py), averaged over the trials' phases.
+Every record is what a lab pluck gives: the probe's rest offset (random, 0.5-2 mm), the piston
+held at its release position for 0.2-0.4 s (random), then released with a random phase into a
+free decay of amplitude 1 mm (zeta, f_n of the cell), sampled at 1 kHz for clip(5 decay times,
+2 s, 20 s) after the release. Cell options:
 
-Printed per cell and method: bias and standard deviation of zeta and f_n (percent of the true
-value), RMSE / sqrt(CRB), and how many trials the method could not run; ``oracle_ml`` is the
-two-mode least-squares fit started at the true parameters on the raw record (not a method: it
-shows what maximum likelihood itself reaches, so a gap between it and the bound is the
-estimator's nonlinearity at that SNR, not the starting values or the block averaging). Then the goals:
-the chosen estimate within 1 % (zeta) and 0.1 % (f_n) RMSE at 40 dB, RMSE <= 1.2 sqrt(CRB) at
-30 dB and above; and where log decrement falls short of the bound, by how much.
+* noise: ``white`` Gaussian; ``ar1`` (AR(1), the first-order low-pass with a 50 Hz corner,
+  phi = exp(-2 pi 50 / fs)); ``q16`` (white Gaussian, then quantised by a 16-bit ADC over
+  +-10 V with the decay's amplitude 0.2 V: step 1.5e-3 of the amplitude). SNR = A^2 / (2 s^2)
+  at the release, s the std of the (Gaussian) noise;
+* drift: 0 or a linear drift of 5 % of the amplitude over the record (random sign);
+* limit cycle: 0, or a sustained oscillation of 10 % of the amplitude at f_n (the frequency
+  of an engine at its onset) with a random phase from the release on: a decay into a limit cycle.
 
-    python benchmarks/decay_accuracy.py [--trials 100] [--jobs 2] [--quick] [--second 0.05] [--json out.json]
+Half the trials carry a ``pluck`` event at the release (the simulated rig writes one), half do
+not (the release is then found from the signal). The bound is that of the model that made the
+record, on the samples from the release: offset (+ drift) + the mode (+ the limit cycle), with
+the noise model of the cell (AR(1): its exact inverse covariance; q16: white with the Gaussian
+plus the quantisation variance step^2 / 12).
+
+Estimators, on the same records:
+
+* ``fpse``: ``fpse_lab.analysis.identify.identify`` on an ``ArrayChannel`` (the public path,
+  through ``identify_record`` below; never ``analyze_decay``), its channel ``decay``;
+* ``lmfit``: a plain lmfit fit of ``c + A exp(-sigma t) cos(omega t + phi)`` from the true
+  release (what a scientist gets by eye), started from the FFT peak and the first two peaks,
+  lmfit's standard errors (scaled by the reduced chi-square);
+* ``n4sid``: nfoursid (N4SID, the subspace method of MATLAB's toolbox) from the true release,
+  block-averaged to about 20 samples per period, a constant input for the offset, rank 2 (one
+  mode; 4 when the cell has a limit cycle); no standard errors.
+
+Printed per cell: bias (% of the truth), RMSE / sqrt(CRB) and 95 % coverage (|error| <= 1.96
+stderr) for zeta and f_n, the largest |error| / stderr, wrong regimes (fpse: the channel's
+``regime`` against ``decay`` or ``decay_to_limit_cycle``), failures, and the samples of the
+decay identify dropped at its start (median; negative: it included hold samples). Then the
+goals: RMSE <= 1.2 sqrt(CRB) (40-60 dB) or <= 2 (20 dB), coverage 90-98 %, no error beyond
+5 stderr, regimes right in >= 99 %, fpse at least as accurate as each peer.
+
+    python benchmarks/decay_accuracy.py [--trials 100] [--jobs 2] [--quick] [--cells 'zeta=0.31,fn=5.6'] [--json out.json]
 """
 
 from __future__ import annotations
@@ -31,99 +53,217 @@ import itertools  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import time  # noqa: E402
+import warnings  # noqa: E402
 from concurrent.futures import ProcessPoolExecutor  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from fpse_lab.analysis.channel import ArrayChannel  # noqa: E402
 from fpse_lab.analysis.crb import cramer_rao_bound  # noqa: E402
-from fpse_lab.analysis.decay import DampedSinusoid, fit_damped_sinusoids, model, pack  # noqa: E402
-from fpse_lab.analysis.methods import METHODS, analyze_decay  # noqa: E402
-from fpse_lab.analysis.modal import NotIdentifiable  # noqa: E402
+from fpse_lab.analysis.decay import DampedSinusoid  # noqa: E402
+from fpse_lab.analysis.identify import identify  # noqa: E402
+from fpse_lab.analysis.modal import ModeEstimate  # noqa: E402
+from fpse_lab.analysis.noise import ar1_with_corner, white  # noqa: E402
 
 FS = 1000.0
-OFFSET = 0.3
-SECOND = (0.05, 1.7)  # amplitude, frequency ratio
-ZETAS = (0.005, 0.02, 0.1, 0.31, 0.5)
-FNS = (1.0, 5.6, 50.0)
-SNRS = (20, 30, 40, 60)
-COLUMNS = ("chosen", *METHODS, "oracle_ml")  # oracle_ml: least squares started at the truth
+ZETAS = (0.005, 0.05, 0.21, 0.31, 0.5)
+FNS = (1.59, 5.6, 24.0)
+SNRS = (20, 40, 60)
+NOISES = ("white", "ar1", "q16")
+DRIFTS = (0.0, 0.05)
+LIMIT_CYCLES = (0.0, 0.1)
+AR_CORNER_HZ = 50.0
+Q_STEP = 20.0 / 2**16 / 0.2  # 16-bit ADC over +-10 V, amplitude 0.2 V: step in amplitudes
+ESTIMATORS = ("fpse", "lmfit", "n4sid")
 
 
-def record_length(zeta, fn, snr_db):
-    sigma = zeta * 2 * math.pi * fn
-    decay = math.log(math.sqrt(2) * 10 ** (snr_db / 20)) / sigma
-    fd = fn * math.sqrt(1 - zeta**2)
-    return min(max(2 * decay, 8 / fd), 120.0)
+@dataclass
+class Event:
+    time_s: float
+    kind: str
+    detail: dict
 
 
-def modes_of(zeta, fn, phases, second=SECOND[0]):
-    """The main mode and, if ``second`` > 0, the weak second mode of that amplitude."""
+def identify_record(channels: dict, events: list) -> dict:
+    """THE call of the public identify path (switched to ``fl.identify`` at merge)."""
+    return identify(channels, events)
+
+
+def decay_duration(zeta: float, fn: float) -> float:
+    return float(np.clip(5.0 / (zeta * 2 * math.pi * fn), 2.0, 20.0))
+
+
+def make_record(cell: dict, rng) -> dict:
+    zeta, fn = cell["zeta"], cell["fn"]
     wn = 2 * math.pi * fn
     s, wd = zeta * wn, wn * math.sqrt(1 - zeta**2)
-    modes = [DampedSinusoid(1.0, phases[0], s, wd)]
-    if second > 0:
-        ratio = SECOND[1]
-        modes.append(DampedSinusoid(second, phases[1], ratio * s, ratio * wd))
-    return modes
+    hold = rng.uniform(0.2, 0.4)
+    dur = decay_duration(zeta, fn)
+    n_hold, n = int(round(hold * FS)), int(round((hold + dur) * FS))
+    t = np.arange(n) / FS
+    tr = n_hold / FS
+    tt = t[n_hold:] - tr
+    offset = rng.uniform(0.5, 2.0)
+    phase = rng.uniform(-math.pi, math.pi)
+    mode = DampedSinusoid(1.0, phase, s, wd)
+    x = np.empty(n)
+    x[n_hold:] = offset + np.exp(-s * tt) * np.cos(wd * tt - phase)
+    lc = None
+    if cell["lc"]:
+        psi = rng.uniform(-math.pi, math.pi)
+        lc = DampedSinusoid(cell["lc"], psi, 0.0, wn)
+        x[n_hold:] += cell["lc"] * np.cos(wn * tt - psi)
+    x[:n_hold] = x[n_hold]
+    drift = cell["drift"] * rng.choice([-1.0, 1.0])
+    x += drift * (t - tr) / dur
+    sigma = 1 / math.sqrt(2) / 10 ** (cell["snr"] / 20)
+    if cell["noise"] == "ar1":
+        model = ar1_with_corner(sigma, AR_CORNER_HZ, FS)
+        phi = model.coefficients[0]
+        e = model.innovation_std * rng.standard_normal(n)
+        e[0] = sigma * rng.standard_normal()
+        from scipy.signal import lfilter
+        w = lfilter([1.0], [1.0, -phi], e)
+    else:
+        model = white(sigma)
+        w = sigma * rng.standard_normal(n)
+    x = x + w
+    if cell["noise"] == "q16":
+        x = np.round(x / Q_STEP) * Q_STEP
+        model = white(math.sqrt(sigma**2 + Q_STEP**2 / 12))
+    bound = cramer_rao_bound(tt, offset, [mode], model.std, baseline_order=1 if drift else 0,
+                             sustained=lc, noise=model)[0]
+    return {"x": x, "n_hold": n_hold, "release_s": tr, "bound": bound, "truth": (zeta, fn)}
 
 
-def run_cell(args):
-    zeta, fn, snr_db, trials, seed, second = args
+def run_fpse(rec: dict, with_event: bool) -> dict:
+    ch = ArrayChannel("x", "mm", FS, rec["x"])
+    events = [Event(rec["release_s"], "pluck", {})] if with_event else []
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a raw warning escaping identify is a failure here
+        out = identify_record({"x": ch}, events)["channels"]["x"]
+    d = out.get("decay")
+    if not d:
+        return {"failed": out.get("error") or "no decay", "regime": out.get("regime")}
+    first = next((s["decay"] for s in out["segments"] if s.get("decay")), d)
+    return {"zeta": d["zeta"], "zeta_se": d["zeta_stderr"], "fn": d["fn_hz"], "fn_se": d["fn_stderr_hz"],
+            "regime": out["regime"], "discarded": (first["release"]["time_s"] - rec["release_s"]) * FS}
+
+
+def run_lmfit(rec: dict) -> dict:
+    import lmfit
+    from scipy.signal import find_peaks
+
+    y = rec["x"][rec["n_hold"]:]
+    t = np.arange(y.size) / FS
+    c0 = float(np.median(y))
+    spec = np.abs(np.fft.rfft(y - y.mean()))
+    f = np.fft.rfftfreq(y.size, 1 / FS)
+    f0 = float(f[1 + np.argmax(spec[1:])])
+    peaks, _ = find_peaks(y - c0, distance=max(1, int(0.7 * FS / f0)))
+    if peaks.size >= 2 and y[peaks[1]] - c0 > 0 and y[peaks[0]] - c0 > 0:
+        delta = math.log((y[peaks[0]] - c0) / (y[peaks[1]] - c0))
+        sigma0 = max(delta, 1e-3) / ((peaks[1] - peaks[0]) / FS)
+    else:
+        sigma0 = 0.1 * 2 * math.pi * f0
+    t1 = peaks[0] / FS if peaks.size else 0.0
+    a0 = float(y[peaks[0]] - c0) * math.exp(sigma0 * t1) if peaks.size else float(np.ptp(y) / 2)
+
+    def damped(t, c, amp, sigma, omega, phi):
+        return c + amp * np.exp(-sigma * t) * np.cos(omega * t + phi)
+
+    m = lmfit.Model(damped)
+    p = m.make_params(c=c0, amp=a0, sigma=sigma0, omega=2 * math.pi * f0, phi=-2 * math.pi * f0 * t1)
+    try:
+        r = m.fit(y, p, t=t)
+    except Exception as exc:  # noqa: BLE001 - a peer failing is a result
+        return {"failed": str(exc)}
+    if r.covar is None:
+        return {"failed": "no covariance"}
+    names = list(r.var_names)
+    i, j = names.index("sigma"), names.index("omega")
+    cov = r.covar[np.ix_([i, j], [i, j])]
+    me = ModeEstimate.from_sigma_omega(r.params["sigma"].value, abs(r.params["omega"].value), cov)
+    return {"zeta": me.zeta, "zeta_se": me.zeta_stderr, "fn": me.fn_hz, "fn_se": me.fn_stderr_hz}
+
+
+def run_n4sid(rec: dict, cell: dict) -> dict:
+    import pandas as pd
+    from nfoursid.nfoursid import NFourSID
+
+    y = rec["x"][rec["n_hold"]:]
+    q = max(1, int(FS / (20 * cell["fn"])))
+    y = y[: y.size // q * q].reshape(-1, q).mean(axis=1)
+    fs = FS / q
+    df = pd.DataFrame({"y": y, "u": np.ones(y.size)})
+    try:
+        sid = NFourSID(df, output_columns=["y"], input_columns=["u"], num_block_rows=10)
+        sid.subspace_identification()
+        ss, _ = sid.system_identification(rank=4 if cell["lc"] else 2)
+        z = np.linalg.eigvals(ss.a)
+    except Exception as exc:  # noqa: BLE001
+        return {"failed": str(exc)}
+    z = z[z.imag > 1e-9]
+    if not z.size:
+        return {"failed": "no oscillating pole"}
+    s = np.log(z) * fs
+    # the mode is the most damped oscillating pole (the other, with a limit cycle, is on the unit circle)
+    k = int(np.argmax(-s.real)) if cell["lc"] else int(np.argmin(np.abs(np.log(z) * fs - 2j * math.pi * cell["fn"])))
+    wn = abs(s[k])
+    return {"zeta": float(-s[k].real / wn), "zeta_se": None, "fn": float(wn / (2 * math.pi)), "fn_se": None}
+
+
+def run_cell(args) -> dict:
+    cell, trials, seed = args
     rng = np.random.default_rng(seed)
-    t = np.arange(int(record_length(zeta, fn, snr_db) * FS)) / FS
-    noise = 1 / math.sqrt(2) / 10 ** (snr_db / 20)
-    est = {c: [] for c in COLUMNS}
-    crb_zeta, crb_fn = [], []
+    rows = {e: [] for e in ESTIMATORS}
+    bounds = []
     started = time.perf_counter()
-    for _ in range(trials):
-        modes = modes_of(zeta, fn, rng.uniform(-math.pi, math.pi, 2), second)
-        bound = cramer_rao_bound(t, OFFSET, modes, noise)[0]
-        crb_zeta.append(bound.zeta_stderr**2)
-        crb_fn.append(bound.fn_stderr_hz**2)
-        x = model(t, pack(OFFSET, modes)) + noise * rng.standard_normal(t.size)
+    for k in range(trials):
+        rec = make_record(cell, rng)
+        bounds.append((rec["bound"].zeta_stderr ** 2, rec["bound"].fn_stderr_hz ** 2))
         try:
-            a = analyze_decay(x, FS)
-        except NotIdentifiable:
-            for c in COLUMNS:
-                est[c].append(None)
-            continue
-        est["chosen"].append((a.chosen.zeta, a.chosen.fn_hz))
-        for m in METHODS:
-            e = a.mode(m)
-            est[m].append((e.zeta, e.fn_hz) if e is not None else None)
-        try:
-            e = fit_damped_sinusoids(t, x, [(m.sigma_per_s, m.omega_rad_s) for m in modes]).modes[0]
-            est["oracle_ml"].append((e.zeta, e.fn_hz))
-        except NotIdentifiable:
-            est["oracle_ml"].append(None)
-    return {
-        "zeta": zeta, "fn_hz": fn, "snr_db": snr_db, "n_samples": t.size, "trials": trials,
-        "seconds": time.perf_counter() - started,
-        "crb_zeta": math.sqrt(np.mean(crb_zeta)), "crb_fn_hz": math.sqrt(np.mean(crb_fn)),
-        "methods": {c: _stats(v, zeta, fn, math.sqrt(np.mean(crb_zeta)), math.sqrt(np.mean(crb_fn)))
-                    for c, v in est.items()},
-    }
+            rows["fpse"].append(run_fpse(rec, with_event=k % 2 == 0))
+        except Exception as exc:  # noqa: BLE001 - a crash is counted, not hidden
+            rows["fpse"].append({"failed": f"{type(exc).__name__}: {exc}"})
+        rows["lmfit"].append(run_lmfit(rec))
+        rows["n4sid"].append(run_n4sid(rec, cell))
+    crb = np.sqrt(np.mean(bounds, axis=0))
+    return {**cell, "trials": trials, "seconds": time.perf_counter() - started,
+            "crb_zeta": float(crb[0]), "crb_fn": float(crb[1]),
+            "stats": {e: _stats(rows[e], cell, crb) for e in ESTIMATORS}}
 
 
-def _stats(values, zeta, fn, crb_zeta, crb_fn):
-    ok = np.array([v for v in values if v is not None], dtype=float).reshape(-1, 2)
-    out = {"failed": len(values) - len(ok)}
-    for k, (truth, bound) in enumerate(((zeta, crb_zeta), (fn, crb_fn))):
-        name = ("zeta", "fn")[k]
-        if len(ok) < 2:
-            out.update({f"{name}_bias_pct": None, f"{name}_std_pct": None, f"{name}_rmse_pct": None,
-                        f"{name}_rmse_crb": None, f"{name}_rmse_crb_se": None})
+def _stats(rows: list[dict], cell: dict, crb) -> dict:
+    truth = {"zeta": cell["zeta"], "fn": cell["fn"]}
+    ok = [r for r in rows if "failed" not in r]
+    out = {"failed": len(rows) - len(ok), "errors": sorted({r["failed"][:120] for r in rows if "failed" in r})[:3]}
+    want = "decay_to_limit_cycle" if cell["lc"] else "decay"
+    if rows and "regime" in rows[0] or any("regime" in r for r in rows):
+        out["wrong_regime"] = sum(1 for r in rows if r.get("regime") != want)
+        out["regimes"] = sorted({str(r.get("regime")) for r in rows if r.get("regime") != want})
+    disc = [r["discarded"] for r in ok if "discarded" in r]
+    out["discarded_median"] = float(np.median(disc)) if disc else None
+    out["discarded_max"] = float(np.max(np.abs(disc))) if disc else None
+    for q, bound in (("zeta", crb[0]), ("fn", crb[1])):
+        v = np.array([r[q] for r in ok], dtype=float)
+        if v.size < 2:
+            out.update({f"{q}_bias_pct": None, f"{q}_rmse_crb": None, f"{q}_rmse_crb_se": None,
+                        f"{q}_coverage": None, f"{q}_max_z": None})
             continue
-        err = ok[:, k] - truth
+        err = v - truth[q]
         rmse = math.sqrt(np.mean(err**2))
-        # standard error of the RMSE itself (delta method on the mean of err^2)
-        rmse_se = float(np.std(err**2)) / (2 * rmse * math.sqrt(len(err))) if rmse > 0 else 0.0
+        rmse_se = float(np.std(err**2)) / (2 * rmse * math.sqrt(err.size)) if rmse > 0 else 0.0
+        se = np.array([r[f"{q}_se"] if r[f"{q}_se"] is not None else np.nan for r in ok], dtype=float)
+        has_se = np.isfinite(se) & (se > 0)
+        z = np.abs(err[has_se]) / se[has_se]
         out.update({
-            f"{name}_bias_pct": 100 * float(np.mean(err)) / truth,
-            f"{name}_std_pct": 100 * float(np.std(err)) / truth,
-            f"{name}_rmse_pct": 100 * rmse / truth,
-            f"{name}_rmse_crb": rmse / bound,
-            f"{name}_rmse_crb_se": rmse_se / bound,
+            f"{q}_bias_pct": 100 * float(np.mean(err)) / truth[q],
+            f"{q}_rmse_crb": rmse / bound,
+            f"{q}_rmse_crb_se": rmse_se / bound,
+            f"{q}_coverage": float(np.mean(z <= 1.96)) if has_se.any() else None,
+            f"{q}_max_z": float(np.max(z)) if has_se.any() else None,
         })
     return out
 
@@ -132,94 +272,96 @@ def _fmt(v, spec):
     return f"{'-':>{len(format(0.0, spec))}}" if v is None else format(v, spec)
 
 
-def print_table(cells):
-    head = (f"{'zeta':>6} {'fn':>5} {'SNR':>4} {'method':<14}"
-            f"{'zeta bias%':>11}{'std%':>9}{'RMSE/CRB':>10}   {'fn bias%':>10}{'std%':>9}{'RMSE/CRB':>10}{'fail':>6}")
+def cell_key(c: dict) -> str:
+    return (f"zeta {c['zeta']:g}, fn {c['fn']:g} Hz, {c['snr']} dB, {c['noise']}, "
+            f"drift {c['drift']:g}, lc {c['lc']:g}")
+
+
+def print_table(cells: list[dict]) -> None:
+    head = (f"{'cell':<58}{'est':<7}{'zeta bias%':>11}{'RMSE/CRB':>9}{'cov':>6}   {'fn bias%':>10}"
+            f"{'RMSE/CRB':>9}{'cov':>6}{'max z':>7}{'fail':>5}{'regime':>7}{'drop':>6}")
     print(head)
     print("-" * len(head))
-    for cell in cells:
-        print(f"{cell['zeta']:>6g} {cell['fn_hz']:>5g} {cell['snr_db']:>4d}  sqrt(CRB): zeta {cell['crb_zeta']:.3g} "
-              f"({100 * cell['crb_zeta'] / cell['zeta']:.3g} %), fn {cell['crb_fn_hz']:.3g} Hz "
-              f"({100 * cell['crb_fn_hz'] / cell['fn_hz']:.3g} %); {cell['n_samples']} samples, {cell['seconds']:.1f} s")
-        for c in COLUMNS:
-            m = cell["methods"][c]
-            print(f"{'':>17}{c:<14}{_fmt(m['zeta_bias_pct'], '11.4f')}{_fmt(m['zeta_std_pct'], '9.4f')}"
-                  f"{_fmt(m['zeta_rmse_crb'], '10.2f')}   {_fmt(m['fn_bias_pct'], '10.5f')}{_fmt(m['fn_std_pct'], '9.5f')}"
-                  f"{_fmt(m['fn_rmse_crb'], '10.2f')}{m['failed']:>6d}")
+    for c in cells:
+        for e in ESTIMATORS:
+            s = c["stats"][e]
+            print(f"{cell_key(c) if e == 'fpse' else '':<58}{e:<7}{_fmt(s['zeta_bias_pct'], '11.3f')}"
+                  f"{_fmt(s['zeta_rmse_crb'], '9.2f')}{_fmt(s['zeta_coverage'], '6.2f')}   "
+                  f"{_fmt(s['fn_bias_pct'], '10.4f')}{_fmt(s['fn_rmse_crb'], '9.2f')}{_fmt(s['fn_coverage'], '6.2f')}"
+                  f"{_fmt(max(filter(None, [s['zeta_max_z'], s['fn_max_z']]), default=None), '7.1f')}"
+                  f"{s['failed']:>5d}{s.get('wrong_regime', 0) if e == 'fpse' else '':>7}"
+                  f"{_fmt(s['discarded_median'], '6.0f') if e == 'fpse' else '':>6}")
 
 
-def goals(cells):
-    """(met, lines): a goal is MISSED when the chosen estimate is worse than it by more than two
-    standard errors of the Monte Carlo RMSE, MARGINAL when worse but within that, UNREACHABLE
-    when sqrt(CRB) itself exceeds the accuracy asked (no unbiased estimator can meet it)."""
+def goals(cells: list[dict]) -> list[str]:
+    """The misses: a goal is MISSED when the estimate is worse than it by more than two Monte
+    Carlo standard errors (RMSE) or outside the binomial 95 % band of the coverage goal."""
     lines = []
-    for cell in cells:
-        key = f"zeta {cell['zeta']:g}, fn {cell['fn_hz']:g} Hz, {cell['snr_db']} dB"
-        c = cell["methods"]["chosen"]
-        if c["failed"]:
-            lines.append(f"MISSED       chosen failed in {c['failed']} trial(s): {key}")
-        if cell["snr_db"] == 40:
-            for q, goal, bound in (("zeta", 1.0, 100 * cell["crb_zeta"] / cell["zeta"]),
-                                   ("fn", 0.1, 100 * cell["crb_fn_hz"] / cell["fn_hz"])):
-                r, se = c[f"{q}_rmse_pct"], c[f"{q}_rmse_crb_se"] * bound
-                if r is None or r <= goal:
-                    continue
-                if bound > goal:
-                    verdict = f"UNREACHABLE  chosen {q} RMSE {r:.3g} % > {goal:g} %, sqrt(CRB) is {bound:.3g} %"
-                else:
-                    verdict = (f"{'MISSED' if r - 2 * se > goal else 'MARGINAL':<12} chosen {q} RMSE "
-                               f"{r:.3g} ± {se:.2g} % > {goal:g} %")
-                lines.append(f"{verdict}: {key}")
-        if cell["snr_db"] >= 30:
-            for q in ("zeta", "fn"):
-                r, se = c[f"{q}_rmse_crb"], c[f"{q}_rmse_crb_se"]
-                if r is not None and r > 1.2:
-                    lines.append(f"{'MISSED' if r - 2 * se > 1.2 else 'MARGINAL':<12} chosen {q} RMSE "
-                                 f"{r:.2f} ± {se:.2f} x sqrt(CRB) > 1.2: {key}")
-    met = not any(line.startswith("MISSED") for line in lines)
-    ld_short = []
-    for cell in cells:
-        if cell["snr_db"] < 30:
-            continue
-        m = cell["methods"]["log_decrement"]
-        key = f"zeta {cell['zeta']:g}, fn {cell['fn_hz']:g} Hz, {cell['snr_db']} dB"
-        if m["zeta_rmse_crb"] is None:
-            ld_short.append(f"      log decrement could not run ({m['failed']} of {cell['trials']} trials): {key}")
-        elif m["zeta_rmse_crb"] > 1.2 or m["failed"]:
-            ld_short.append(f"      log decrement zeta RMSE {m['zeta_rmse_crb']:.2f} x sqrt(CRB) "
-                            f"(bias {m['zeta_bias_pct']:+.3f} %, std {m['zeta_std_pct']:.3f} %, "
-                            f"failed {m['failed']}): {key}")
-    return met, lines, ld_short
+    for c in cells:
+        key = cell_key(c)
+        s = c["stats"]["fpse"]
+        n = c["trials"] - s["failed"]
+        if s["failed"]:
+            lines.append(f"MISSED failed in {s['failed']} trial(s) ({'; '.join(s['errors'])}): {key}")
+        limit = 2.0 if c["snr"] <= 20 else 1.2
+        for q in ("zeta", "fn"):
+            r, se = s[f"{q}_rmse_crb"], s[f"{q}_rmse_crb_se"]
+            if r is not None and r - 2 * se > limit:
+                lines.append(f"MISSED {q} RMSE {r:.2f} ± {se:.2f} x sqrt(CRB) > {limit}: {key}")
+            cov = s[f"{q}_coverage"]
+            if cov is not None and n:
+                band = 1.96 * math.sqrt(0.95 * 0.05 / n)
+                if cov < 0.90 - band or cov > 0.98 + band:
+                    lines.append(f"MISSED {q} coverage {cov:.2f} outside 90-98 % (+- {band:.2f} sampling): {key}")
+            mz = s[f"{q}_max_z"]
+            if mz is not None and mz > 5:
+                lines.append(f"MISSED {q} an answer {mz:.1f} stderr off: {key}")
+            for peer in ("lmfit", "n4sid"):
+                p = c["stats"][peer]
+                pr, pse = p[f"{q}_rmse_crb"], p[f"{q}_rmse_crb_se"]
+                if r is not None and pr is not None and r - 2 * se > pr + 2 * pse:
+                    lines.append(f"BEHIND {q} RMSE {r:.2f} x CRB, {peer} {pr:.2f}: {key}")
+        if s.get("wrong_regime", 0) > 0.01 * c["trials"]:
+            lines.append(f"MISSED wrong regime in {s['wrong_regime']} of {c['trials']} ({', '.join(s['regimes'])}): {key}")
+    return lines
+
+
+def grid(quick: bool, only: str | None) -> list[dict]:
+    if quick:
+        combos = itertools.product((0.05, 0.31), (5.6,), (20, 40), NOISES, DRIFTS, LIMIT_CYCLES)
+    else:
+        combos = itertools.product(ZETAS, FNS, SNRS, NOISES, DRIFTS, LIMIT_CYCLES)
+    cells = [dict(zeta=z, fn=f, snr=s, noise=n, drift=d, lc=lc) for z, f, s, n, d, lc in combos]
+    if only:
+        for cond in only.split(","):
+            k, v = cond.split("=")
+            cells = [c for c in cells if str(c[k]) == v or (not isinstance(c[k], str) and float(v) == c[k])]
+    return cells
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=100)
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
-    ap.add_argument("--quick", action="store_true", help="zeta 0.02 and 0.31, fn 5.6 Hz, 30 and 40 dB only")
-    ap.add_argument("--second", type=float, default=SECOND[0],
-                    help=f"amplitude of the weak second mode (default {SECOND[0]}; 0: a single mode)")
+    ap.add_argument("--quick", action="store_true", help="zeta 0.05 and 0.31, 5.6 Hz, 20 and 40 dB only")
+    ap.add_argument("--cells", help="only cells matching e.g. 'zeta=0.31,fn=5.6,noise=ar1'")
     ap.add_argument("--json", help="also write the numbers to this file")
     args = ap.parse_args()
-    grid = (itertools.product((0.02, 0.31), (5.6,), (30, 40)) if args.quick
-            else itertools.product(ZETAS, FNS, SNRS))
-    jobs = [(z, f, s, args.trials, 1000 + i, args.second) for i, (z, f, s) in enumerate(grid)]
+    cells = grid(args.quick, args.cells)
+    jobs = [(c, args.trials, 1000 + i) for i, c in enumerate(cells)]
     started = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        cells = list(pool.map(run_cell, jobs))
-    print_table(cells)
-    met, misses, ld_short = goals(cells)
+        results = list(pool.map(run_cell, jobs))
+    print_table(results)
+    misses = goals(results)
     print()
-    print(f"{len(cells)} cells x {args.trials} trials in {time.perf_counter() - started:.0f} s")
-    print("goals met (no MISSED line)" if met else "goals NOT met where MISSED:")
+    print(f"{len(results)} cells x {args.trials} trials in {time.perf_counter() - started:.0f} s")
+    print("all goals met" if not misses else f"{len(misses)} goal line(s) not met:")
     for line in misses:
-        print(line)
-    print("log decrement against the bound (30 dB and above, RMSE > 1.2 x sqrt(CRB) or failures):")
-    for line in ld_short or ["      none"]:
         print(line)
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"cells": cells, "goals_met": met, "misses": misses, "log_decrement": ld_short}, f, indent=1)
+            json.dump({"cells": results, "misses": misses}, f, indent=1)
 
 
 if __name__ == "__main__":

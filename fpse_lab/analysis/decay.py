@@ -66,27 +66,34 @@ def unpack(p: np.ndarray) -> tuple[float, tuple[DampedSinusoid, ...]]:
 
 def model(t: np.ndarray, p: np.ndarray) -> np.ndarray:
     """The model at times ``t`` [s] for parameter vector ``p`` (see ``pack``)."""
-    x = np.full(t.shape, p[0], dtype=float)
-    with np.errstate(over="ignore", invalid="ignore"):  # trial steps of a fit may grow without bound
-        for a, b, s, w in np.reshape(p[1:], (-1, 4)):
-            x += np.exp(-s * t) * (a * np.cos(w * t) + b * np.sin(w * t))
-    return x
+    t = np.asarray(t, dtype=float)
+    st, beta, theta = _from_packed(p)
+    return Terms(t, theta, st).basis() @ beta
 
 
 def jacobian(t: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """d model / d p, shape (len(t), len(p))."""
-    J = np.empty((t.size, p.size))
-    J[:, 0] = 1.0
-    for i, (a, b, s, w) in enumerate(np.reshape(p[1:], (-1, 4))):
-        with np.errstate(over="ignore", invalid="ignore"):
-            e = np.exp(-s * t)
-        c, sn = e * np.cos(w * t), e * np.sin(w * t)
-        k = 1 + 4 * i
-        J[:, k] = c
-        J[:, k + 1] = sn
-        J[:, k + 2] = -t * (a * c + b * sn)
-        J[:, k + 3] = t * (b * c - a * sn)
-    return J
+    """d model / d p, shape (len(t), len(p)), columns in the order of ``pack``."""
+    t = np.asarray(t, dtype=float)
+    st, beta, theta = _from_packed(p)
+    J = Terms(t, theta, st).jacobian(beta)
+    return J[:, _packed_order(st)]
+
+
+def _from_packed(p: np.ndarray):
+    p = np.asarray(p, dtype=float)
+    rows = np.reshape(p[1:], (-1, 4))
+    st = Structure(0, rows.shape[0], False)
+    beta = np.concatenate([[p[0]], rows[:, :2].ravel()])
+    return st, beta, rows[:, 2:].ravel()
+
+
+def _packed_order(st: "Structure") -> np.ndarray:
+    """Columns of the structured Jacobian [c, a_i, b_i ..., sigma_i, omega_i ...] in pack's order."""
+    k = st.n_modes
+    order = [0]
+    for i in range(k):
+        order += [1 + 2 * i, 2 + 2 * i, 1 + 2 * k + 2 * i, 2 + 2 * k + 2 * i]
+    return np.array(order)
 
 
 def mode_estimates(p: np.ndarray, cov: np.ndarray) -> tuple[ModeEstimate, ...]:
@@ -100,11 +107,229 @@ def mode_estimates(p: np.ndarray, cov: np.ndarray) -> tuple[ModeEstimate, ...]:
 
 def parameter_covariance(J: np.ndarray, noise_var: float) -> np.ndarray:
     """``noise_var (J^T J)^-1``, computed on column-scaled J for conditioning."""
+    return noise_var * inverse_normal(J)
+
+
+def inverse_normal(J: np.ndarray) -> np.ndarray:
+    """(J^T J)^-1 on column-scaled J (for conditioning), by pseudo-inverse."""
     scale = np.linalg.norm(J, axis=0)
     scale[scale == 0] = 1.0
     Js = J / scale
-    inv = np.linalg.pinv(Js.T @ Js)
-    return noise_var * inv / np.outer(scale, scale)
+    return np.linalg.pinv(Js.T @ Js) / np.outer(scale, scale)
+
+
+# --------------------------------------------------------------------------- structured model
+
+@dataclass(frozen=True)
+class Structure:
+    """What a decay record is made of: a polynomial baseline of ``baseline_order`` (0: the
+    probe's rest offset; 1: plus a linear drift; 2: a curved one), ``n_modes`` damped modes and,
+    if ``sustained``, one undamped sinusoid at its own frequency (a limit cycle the decay
+    settles into). The model is linear in the baseline coefficients and the mode amplitudes
+    (``beta``) and nonlinear in ``theta`` = [sigma_1, omega_1, ..., sigma_k, omega_k, (omega_lc)].
+    The baseline is a Legendre series in u = 2 (t - t_0) / (t_end - t_0) - 1."""
+
+    baseline_order: int = 0
+    n_modes: int = 1
+    sustained: bool = False
+
+    @property
+    def n_linear(self) -> int:
+        return self.baseline_order + 1 + 2 * self.n_modes + 2 * int(self.sustained)
+
+    @property
+    def n_nonlinear(self) -> int:
+        return 2 * self.n_modes + int(self.sustained)
+
+    @property
+    def n_params(self) -> int:
+        return self.n_linear + self.n_nonlinear
+
+    def describe(self) -> str:
+        base = {0: "offset", 1: "offset + linear drift", 2: "offset + quadratic drift"}.get(
+            self.baseline_order, f"offset + drift of order {self.baseline_order}")
+        modes = f"{self.n_modes} damped mode{'s' if self.n_modes > 1 else ''}"
+        return f"{modes} + {base}" + (" + a sustained oscillation (limit cycle)" if self.sustained else "")
+
+
+class Terms:
+    """The exp / cos / sin terms of a structured model at times ``t``, computed once and shared
+    by the basis, the model and the Jacobian."""
+
+    def __init__(self, t: np.ndarray, theta: np.ndarray, st: Structure, t_range: tuple[float, float] | None = None):
+        self.t, self.theta, self.st = t, np.asarray(theta, dtype=float), st
+        t0, t1 = t_range if t_range is not None else ((t[0], t[-1]) if t.size else (0.0, 1.0))
+        span = t1 - t0 if t1 > t0 else 1.0
+        self.u = 2 * (t - t0) / span - 1
+        k = st.n_modes
+        sig, om = self.theta[0:2 * k:2], self.theta[1:2 * k:2]
+        with np.errstate(over="ignore", invalid="ignore"):  # trial steps may grow without bound
+            e = np.exp(-np.outer(t, sig))
+            wt = np.outer(t, om)
+            self.ec, self.es = e * np.cos(wt), e * np.sin(wt)
+        if st.sustained:
+            wl = t * self.theta[2 * k]
+            self.lc, self.ls = np.cos(wl), np.sin(wl)
+
+    def baseline_basis(self) -> np.ndarray:
+        return np.polynomial.legendre.legvander(self.u, self.st.baseline_order)
+
+    def basis(self) -> np.ndarray:
+        """Phi, N x n_linear: baseline, then (e cos, e sin) per mode, then (cos, sin) of the limit cycle."""
+        st = self.st
+        out = np.empty((self.t.size, st.n_linear))
+        nb = st.baseline_order + 1
+        out[:, :nb] = self.baseline_basis()
+        out[:, nb:nb + 2 * st.n_modes:2], out[:, nb + 1:nb + 2 * st.n_modes:2] = self.ec, self.es
+        if st.sustained:
+            out[:, -2], out[:, -1] = self.lc, self.ls
+        return out
+
+    def nonlinear_derivatives(self, beta: np.ndarray) -> np.ndarray:
+        """d (Phi beta) / d theta, N x n_nonlinear."""
+        st, t = self.st, self.t
+        nb = st.baseline_order + 1
+        k = st.n_modes
+        a, b = beta[nb:nb + 2 * k:2], beta[nb + 1:nb + 2 * k:2]
+        D = np.empty((t.size, st.n_nonlinear))
+        with np.errstate(over="ignore", invalid="ignore"):
+            D[:, 0:2 * k:2] = -t[:, None] * (self.ec * a + self.es * b)
+            D[:, 1:2 * k:2] = t[:, None] * (self.ec * b - self.es * a)
+        if st.sustained:
+            al, bl = beta[nb + 2 * k], beta[nb + 2 * k + 1]
+            D[:, 2 * k] = t * (bl * self.lc - al * self.ls)
+        return D
+
+    def jacobian(self, beta: np.ndarray) -> np.ndarray:
+        """Full Jacobian [d/d beta, d/d theta]."""
+        return np.hstack([self.basis(), self.nonlinear_derivatives(beta)])
+
+
+@dataclass(frozen=True)
+class StructuredFit:
+    """A fit of a ``Structure`` to a record: ``beta`` (linear), ``theta`` (nonlinear), the full
+    covariance in the order [beta, theta], the noise model it was fitted with, and its fit."""
+
+    structure: Structure
+    beta: np.ndarray
+    theta: np.ndarray
+    cov: np.ndarray
+    noise: object  # noise.NoiseModel
+    residual: np.ndarray  # data - model (not whitened)
+    whitened_rss: float
+    n_samples: int
+    nfev: int
+    covariance_kind: str  # "gls" or "newey_west"
+    whitened_ljung_box_p: float
+    t_range: tuple[float, float] = (0.0, 1.0)  # first and last sample time: the baseline's u = -1, 1
+
+    @property
+    def bic(self) -> float:
+        n = self.n_samples
+        return n * math.log(max(self.whitened_rss / n, 1e-300)) + self.structure.n_params * math.log(n)
+
+    def mode(self, i: int) -> ModeEstimate:
+        j = self.structure.n_linear + 2 * i
+        return ModeEstimate.from_sigma_omega(self.theta[2 * i], self.theta[2 * i + 1], self.cov[j:j + 2, j:j + 2])
+
+    def amplitude(self, i: int) -> tuple[float, float, float]:
+        """Amplitude, its stderr and phase (rad) at t = 0 of mode i (i = n_modes: the limit cycle)."""
+        j = self.structure.baseline_order + 1 + 2 * i
+        a, b = self.beta[j], self.beta[j + 1]
+        amp = math.hypot(a, b)
+        g = np.array([a, b]) / amp if amp > 0 else np.zeros(2)
+        var = float(g @ self.cov[j:j + 2, j:j + 2] @ g)
+        return amp, math.sqrt(max(var, 0.0)), math.atan2(b, a)
+
+    def predict(self, t: np.ndarray) -> np.ndarray:
+        return self.terms(t).basis() @ self.beta
+
+    def terms(self, t: np.ndarray) -> "Terms":
+        return Terms(np.asarray(t, dtype=float), self.theta, self.structure, self.t_range)
+
+    def baseline(self, t: np.ndarray) -> np.ndarray:
+        """The fitted baseline (offset and drift) at times ``t``."""
+        return self.terms(t).baseline_basis() @ self.beta[: self.structure.baseline_order + 1]
+
+    def omega_lc(self) -> tuple[float, float]:
+        """Angular frequency of the limit cycle and its stderr."""
+        st = self.structure
+        j = st.n_linear + 2 * st.n_modes
+        return float(self.theta[2 * st.n_modes]), math.sqrt(max(self.cov[j, j], 0.0))
+
+
+def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=None,
+                  max_nfev: int = MAX_NFEV) -> StructuredFit:
+    """Generalised least squares of structure ``st`` by variable projection (Golub & Pereyra,
+    SIAM J. Numer. Anal. 10(2), 1973; Kaufman's Jacobian): for given nonlinear ``theta`` the
+    linear coefficients are a linear least-squares solution, so only theta is iterated
+    (Levenberg-Marquardt), from ``theta0``. ``noise`` is a noise.NoiseModel (None: white): data
+    and model are prewhitened with it. The covariance is s_e^2 (J_w^T J_w)^-1 of the full
+    parameter vector (s_e^2 from the whitened residual), or the Newey-West sandwich when even
+    the whitened residual fails the Ljung-Box test. Raises NotIdentifiable without convergence."""
+    
+    from fpse_lab.analysis.noise import autocovariance, ljung_box, newey_west, white, whiten
+
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    noise = noise if noise is not None else white(1.0)
+    if t.size <= st.n_params:
+        raise NotIdentifiable(f"{t.size} samples for {st.n_params} parameters")
+    yw = whiten(y, noise)
+    cache: dict = {}
+
+    def solve(theta):
+        key = theta.tobytes()
+        if key not in cache:
+            cache.clear()
+            terms = Terms(t, theta, st)
+            Pw = whiten(terms.basis(), noise)
+            if not np.all(np.isfinite(Pw)):
+                cache[key] = (terms, None, None, None)
+                return cache[key]
+            q, r = np.linalg.qr(Pw)
+            beta = np.linalg.lstsq(r, q.T @ yw, rcond=None)[0]
+            cache[key] = (terms, q, beta, yw - Pw @ beta)
+        return cache[key]
+
+    def fun(theta):
+        res = solve(theta)[3]
+        return res if res is not None else np.full(t.size, 1e150)
+
+    def jac(theta):
+        terms, q, beta, _ = solve(theta)
+        if q is None:
+            return np.zeros((t.size, theta.size))
+        Dw = whiten(terms.nonlinear_derivatives(beta), noise)
+        out = -(Dw - q @ (q.T @ Dw))
+        return out if np.all(np.isfinite(out)) else np.zeros_like(out)
+
+    with np.errstate(all="ignore"):
+        sol = least_squares(fun, np.asarray(theta0, dtype=float), jac=jac, method="lm", x_scale="jac",
+                            max_nfev=max_nfev)
+    theta = sol.x.copy()
+    if not sol.success or not np.all(np.isfinite(theta)):
+        raise NotIdentifiable(f"least squares did not converge ({sol.message})")
+    k = st.n_modes
+    theta[1:2 * k:2] = np.abs(theta[1:2 * k:2])  # omega -> -omega with b -> -b is the same signal
+    if st.sustained:
+        theta[2 * k] = abs(theta[2 * k])
+    terms, q, beta, ew = solve(theta)
+    if q is None or not np.all(np.isfinite(beta)):
+        raise NotIdentifiable("least squares gave no finite amplitudes")
+    J = terms.jacobian(beta)
+    Jw = whiten(J, noise)
+    dof = t.size - st.n_params
+    rss = float(ew @ ew)
+    bread = inverse_normal(Jw)
+    p_white = ljung_box(autocovariance(ew, 20), ew.size, st.n_params)
+    if p_white < 1e-3:
+        cov, kind = newey_west(Jw, ew, bread), "newey_west"
+    else:
+        cov, kind = rss / dof * bread, "gls"
+    residual = y - terms.basis() @ beta
+    return StructuredFit(st, beta, theta, cov, noise, residual, rss, int(t.size), int(sol.nfev), kind, p_white,
+                         (float(t[0]), float(t[-1])))
 
 
 @dataclass(frozen=True)
@@ -126,45 +351,27 @@ class SinusoidFit:
         return model(np.asarray(t, dtype=float), self.params)
 
 
-def linear_amplitudes(t: np.ndarray, x: np.ndarray, rates: Sequence[tuple[float, float]]) -> np.ndarray:
-    """Offset and amplitudes that best fit ``x`` for fixed (sigma, omega) pairs: the ``p`` of ``pack``."""
-    cols = [np.ones_like(t)]
-    for s, w in rates:
-        e = np.exp(-s * t)
-        cols += [e * np.cos(w * t), e * np.sin(w * t)]
-    coef, *_ = np.linalg.lstsq(np.column_stack(cols), x, rcond=None)
-    p = [coef[0]]
-    for i, (s, w) in enumerate(rates):
-        p += [coef[1 + 2 * i], coef[2 + 2 * i], s, w]
-    return np.array(p)
-
-
-def fit_damped_sinusoids(t: np.ndarray, x: np.ndarray, rates: Sequence[tuple[float, float]]) -> SinusoidFit:
+def fit_damped_sinusoids(t: np.ndarray, x: np.ndarray, rates: Sequence[tuple[float, float]], *,
+                         noise=None) -> SinusoidFit:
     """Maximum-likelihood fit of an offset plus damped modes started at ``rates``.
 
-    ``t`` are the sample times [s] (gaps allowed, e.g. where NaN samples were dropped), ``rates``
-    the starting (sigma [1/s], omega_d [rad/s]) of each mode; amplitudes and offset start from
-    the linear least-squares solution. Raises NotIdentifiable when the fit does not converge
-    within MAX_NFEV evaluations.
+    ``t`` are the sample times [s] (gaps allowed, e.g. where NaN samples were dropped, with
+    white noise), ``rates`` the starting (sigma [1/s], omega_d [rad/s]) of each mode; amplitudes
+    and offset are solved linearly at every step (``fit_structure``). ``noise`` (a
+    noise.NoiseModel, default white) prewhitens the fit. Raises NotIdentifiable when the fit
+    does not converge within MAX_NFEV evaluations.
     """
-    t = np.asarray(t, dtype=float)
-    x = np.asarray(x, dtype=float)
-    p0 = linear_amplitudes(t, x, rates)
-    if t.size <= p0.size:
-        raise NotIdentifiable(f"{t.size} samples for {p0.size} parameters")
-    sol = least_squares(lambda p: model(t, p) - x, p0, jac=lambda p: jacobian(t, p),
-                        method="lm", x_scale="jac", max_nfev=MAX_NFEV)
-    p = sol.x.copy()
-    if not sol.success or not np.all(np.isfinite(p)):
-        raise NotIdentifiable(f"least squares did not converge ({sol.message})")
-    w = p[4::4]
-    p[2::4] *= np.sign(w)  # omega -> -omega with b -> -b is the same signal
-    p[4::4] = np.abs(w)
-    residual = model(t, p) - x
-    dof = t.size - p.size
-    noise_var = float(residual @ residual) / dof
-    cov = parameter_covariance(jacobian(t, p), noise_var)
+    st = Structure(0, len(rates), False)
+    f = fit_structure(t, x, np.ravel(rates), st, noise)
+    k = st.n_modes
+    p = np.empty(1 + 4 * k)
+    p[0] = f.beta[0]
+    p[1::4], p[2::4] = f.beta[1:1 + 2 * k:2], f.beta[2:2 + 2 * k:2]
+    p[3::4], p[4::4] = f.theta[0::2], f.theta[1::2]
+    order = _packed_order(st)
+    cov = f.cov[np.ix_(order, order)]
     offset, components = unpack(p)
+    dof = f.n_samples - p.size
     return SinusoidFit(
         params=p,
         cov=cov,
@@ -173,9 +380,9 @@ def fit_damped_sinusoids(t: np.ndarray, x: np.ndarray, rates: Sequence[tuple[flo
         components=components,
         amplitude_stderr=tuple(_amplitude_stderr(p, cov, i) for i in range(len(components))),
         modes=mode_estimates(p, cov),
-        residual_std=math.sqrt(noise_var),
-        n_samples=int(t.size),
-        nfev=int(sol.nfev),
+        residual_std=math.sqrt(float(f.residual @ f.residual) / dof),
+        n_samples=f.n_samples,
+        nfev=f.nfev,
     )
 
 

@@ -1,14 +1,24 @@
 """System identification of a run: every free decay of every displacement channel.
 
 ``identify(channels, events, source)`` returns a plain-JSON dict (no NaN: None where a value
-is undefined); ``format_text(result)`` is its human-readable form. Per channel:
+is undefined). It never raises for what is in the data: a channel that cannot be identified
+(too short, flat, all NaN, no decay found) gets ``{"error": "channel 'x': <why>", ...}`` and the
+others their results; no Python warning escapes (they are the ``warnings`` of their channel).
+Per channel:
 
-1. segmentation (segment.py) on a chunked envelope: decays, limit cycles, growing oscillations;
-2. every decay segment is read alone (block-averaged, which leaves frequency and damping
-   unchanged, segment.py), started at the release and split at NaN holes; then
-   ``analyze_decay`` (methods.py) runs all methods on it and chooses one, giving the reason;
-3. the channel's ``decay`` is the inverse-variance weighted mean of the segments' chosen
-   estimates when they agree (chi-square test), otherwise the best-determined segment.
+1. segmentation (segment.py) on a chunked envelope: decays, limit cycles, growing
+   oscillations; NaN holes of at most BRIDGE_MAX samples are bridged by interpolation and
+   reported, longer ones end a segment (each part is identified on its own);
+2. every decay starts at its release: the pluck event if there is one near it, refined (and
+   without one, found) by a change point between the hold (a constant) and the free decay
+   extrapolated back from after the release, so the first swing belongs to the decay;
+3. the decay record (block-averaged, which leaves frequency and damping unchanged) goes to
+   ``analyze_decay`` (methods.py): the model (drift, limit cycle, modes) by BIC, the noise model
+   from the residuals, the method and its reason; a decay that settles into a limit cycle
+   becomes a ``decay`` row and a ``limit_cycle`` row;
+4. the channel's ``decay`` is the inverse-variance weighted mean of the segments' chosen
+   estimates when they agree (chi-square test), otherwise the best-determined segment; its
+   ``regime`` names the transition (``decay_to_limit_cycle``, ``growth_to_limit_cycle``, ...).
 
 Displacement channels are those whose units are a length (m, mm, um, µm, in, mil); if no
 channel has such units, every channel is analysed.
@@ -28,30 +38,28 @@ import numpy as np
 from scipy.special import gammaincc
 
 from fpse_lab import __version__
-from fpse_lab.analysis.decay import fit_damped_sinusoids
+from fpse_lab.analysis.channel import Channel
+from fpse_lab.analysis.decay import Structure, fit_damped_sinusoids, fit_structure
 from fpse_lab.analysis.methods import (
-    METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block,
+    METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, unaveraged,
 )
 from fpse_lab.analysis.modal import NotIdentifiable
 from fpse_lab.analysis.modal import finite_or_none as _f
 from fpse_lab.analysis.segment import (
-    ON, Segment, block_means, find_segments, read_block_means, release_index,
+    BRIDGE_MAX, ON, Segment, block_gain, block_means, find_segments, read_block_means, release_changepoint,
+    release_index,
 )
 from fpse_lab.analysis.spectrum import noise_std, spectral_peak
-from fpse_lab.errors import UserError
-from fpse_lab.analysis.channel import Channel
+from fpse_lab.analysis.threads import small_blas
 
 LENGTH_UNITS = {"m", "mm", "um", "µm", "μm", "in", "mil"}
 MAX_WINDOW_PERIODS = 50  # of a limit cycle or growth, read for its amplitude and frequency
 ENVELOPE_BAND_HZ = (0.3, 150.0)  # frequencies the segmentation looks for
+MIN_SAMPLES = 16
 
 
 class TooShort(NotIdentifiable):
     """Less than one period of the oscillation in a segment."""
-
-
-class NaNHoleWarning(UserWarning):
-    """A channel has NaN samples; it was identified from its clean parts."""
 
 
 def is_length_unit(units: str) -> bool:
@@ -68,20 +76,46 @@ def displacement_channels(channels: Mapping[str, Channel]) -> dict[str, Channel]
 
 def decay_dict(a: DecayAnalysis, t0_s: float) -> dict:
     """The result of one decay record as plain JSON; times are channel times (t0_s = start)."""
-    chosen = a.chosen
     methods = {name: _method_dict(a, name, t0_s) for name in METHODS}
-    amp = a.fit.components[a.primary].amplitude if a.fit else None
-    return {
-        **chosen.as_dict(),
+    fit = a.raw_fit
+    amp = fit.amplitude(a.primary)[0] if fit else None
+    out = {
+        **a.chosen.as_dict(),
         "method": a.method,
         "reason": a.reason,
         "methods": methods,
         "start_s": _f(t0_s),
         "duration_s": _f(a.n_samples / a.sample_rate_hz),
         "sample_rate_hz": _f(a.sample_rate_hz),
-        "noise_std": _f(a.noise_std),
-        "snr_db": _f(20 * math.log10(amp / (math.sqrt(2) * a.noise_std))) if amp and a.noise_std > 0 else None,
+        "noise_std": _f(a.noise.std),
+        "noise": a.noise.as_dict(),
+        "snr_db": _f(20 * math.log10(amp / (math.sqrt(2) * a.noise.std))) if amp and a.noise.std > 0 else None,
+        "model": fit.structure.describe() if fit else None,
+        "baseline": _baseline_dict(a) if fit else None,
+        "limit_cycle": _limit_cycle_dict(a) if fit and fit.structure.sustained else None,
+        "peak_region_hz": [_f(v) for v in a.peak_region_hz],
+        "models_tried": [{"model": c["structure"], "bic": _f(c["bic"])} for c in a.candidates],
+        "warnings": list(a.warnings),
     }
+    return out
+
+
+def _baseline_dict(a: DecayAnalysis) -> dict:
+    fit = a.fit
+    t = np.array([0.0, (a.n_samples - 1) / a.sample_rate_hz])
+    b = fit.baseline(t)
+    order = fit.structure.baseline_order
+    return {"order": order, "offset": _f(b[0]), "change": _f(b[1] - b[0]),
+            "drift_per_s": _f((b[1] - b[0]) / t[1]) if t[1] > 0 else None,
+            "chosen_by": "BIC"}
+
+
+def _limit_cycle_dict(a: DecayAnalysis) -> dict:
+    fit = a.raw_fit
+    amp, amp_se, phase = fit.amplitude(fit.structure.n_modes)
+    w, w_se = fit.omega_lc()
+    return {"amplitude": _f(amp), "amplitude_stderr": _f(amp_se), "frequency_hz": _f(w / (2 * math.pi)),
+            "frequency_stderr_hz": _f(w_se / (2 * math.pi)), "phase_rad": _f(phase)}
 
 
 def _method_dict(a: DecayAnalysis, name: str, t0_s: float) -> dict:
@@ -90,14 +124,22 @@ def _method_dict(a: DecayAnalysis, name: str, t0_s: float) -> dict:
         return {"error": a.errors.get(name, "not run")}
     out = mode.as_dict()
     if name == "least_squares":
-        f = a.fit
+        f = a.raw_fit
+        st = f.structure
+        base = f.baseline(np.zeros(1))[0]
+        off_se = math.sqrt(max(f.cov[0, 0], 0.0)) if st.baseline_order == 0 else None
+        resid = float(np.sqrt(np.mean(f.residual**2)))
+        modes = []
+        for i in range(st.n_modes):
+            amp, se, phase = f.amplitude(i)
+            m = f.mode(i)
+            modes.append({**m.as_dict(), "amplitude": _f(amp), "amplitude_stderr": _f(se), "phase_rad": _f(phase),
+                          "sigma_per_s": _f(f.theta[2 * i]), "omega_rad_s": _f(f.theta[2 * i + 1])})
         out.update(
-            offset=_f(f.offset), offset_stderr=_f(f.offset_stderr), residual_std=_f(f.residual_std),
-            n_modes=len(f.components), t0_s=_f(t0_s), nfev=f.nfev,
-            modes=[{**m.as_dict(), "amplitude": _f(c.amplitude), "amplitude_stderr": _f(se),
-                    "phase_rad": _f(c.phase_rad), "sigma_per_s": _f(c.sigma_per_s),
-                    "omega_rad_s": _f(c.omega_rad_s)}
-                   for c, m, se in zip(f.components, f.modes, f.amplitude_stderr)],
+            offset=_f(base), offset_stderr=_f(off_se), residual_std=_f(resid),
+            n_modes=st.n_modes, t0_s=_f(t0_s), nfev=f.nfev, model=st.describe(),
+            covariance=f.covariance_kind, whitened_residual_ljung_box_p=_f(f.whitened_ljung_box_p),
+            modes=modes,
         )
     elif name == "log_decrement":
         ld = a.log_decrement
@@ -131,6 +173,7 @@ def spectrum_dict(a: DecayAnalysis, segment: int) -> dict:
         "peak_stderr_hz": _f(a.peak.stderr_hz),
         "resolution_hz": _f(a.peak.resolution_hz),
         "window": "rectangular",
+        "peak_region_hz": [_f(v) for v in a.peak_region_hz],
         "half_power_zeta": _f(hp.mode.zeta) if hp else None,
         "half_power_zeta_stderr": _f(hp.mode.zeta_stderr) if hp else None,
         "modes": [{**m.mode.as_dict(), "amplitude": _f(m.amplitude)} for m in a.pencil.modes] if a.pencil else [],
@@ -195,6 +238,8 @@ def _weighted_mean(pairs) -> tuple[float, float, float, float]:
     mean = float(np.sum(w * v) / np.sum(w))
     chi2 = float(np.sum(w * (v - mean) ** 2))
     dof = v.size - 1
+    if dof == 0:
+        return mean, float(se[0]), math.nan, 1.0
     se_mean = math.sqrt(1 / np.sum(w)) * max(1.0, math.sqrt(chi2 / dof))
     return mean, se_mean, chi2 / dof, float(gammaincc(dof / 2, chi2 / 2))  # chi-square survival
 
@@ -205,83 +250,144 @@ def identify(channels: Mapping[str, Channel], events: Iterable = (), source: str
              *, max_modes: int = 3) -> dict:
     """Identify every displacement channel (see module docstring); the ``--json`` contract.
 
-    ``events`` are objects with ``time_s``, ``kind`` ("pluck" ones split decays) and ``detail``.
-    Raises UserError for a channel that is all NaN, flat, or too short for one period; warns
-    (NaNHoleWarning) for NaN holes and uses the clean parts.
+    Parameters
+    ----------
+    channels : mapping of name to Channel
+        The channels of a run or a CSV file (analysis.channel.Channel protocol).
+    events : iterable
+        Objects with ``time_s``, ``kind`` and ``detail``; those of kind "pluck" mark releases.
+    source : str
+        Where the channels came from (kept in the result).
+    max_modes : int
+        Most damped modes in one decay's model.
+
+    Returns
+    -------
+    dict
+        ``{"source", "software_version", "channels": {name: {...}}}``, plain JSON. A channel
+        that cannot be identified has an ``"error"`` (one line naming the channel).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fpse_lab.analysis.channel import ArrayChannel
+    >>> t = np.arange(4000) / 1000.0
+    >>> x = 1.0 + np.exp(-1.76 * t) * np.cos(35.1 * t) + 1e-3 * np.random.default_rng(0).standard_normal(t.size)
+    >>> r = identify({"x_p": ArrayChannel("x_p", "mm", 1000.0, x)})
+    >>> round(r["channels"]["x_p"]["decay"]["zeta"], 2)
+    0.05
     """
     events = list(events)
-    return {
-        "source": source,
-        "software_version": __version__,
-        "channels": {
-            name: _identify_channel(name, ch, events, max_modes)
-            for name, ch in displacement_channels(channels).items()
-        },
-    }
+    out = {}
+    for name, ch in displacement_channels(channels).items():
+        with warnings.catch_warnings(record=True) as caught, small_blas():
+            warnings.simplefilter("always")
+            try:
+                res = _identify_channel(name, ch, events, max_modes)
+            except ChannelError as exc:
+                res = _error_entry(ch, str(exc))
+            except (NotIdentifiable, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+                res = _error_entry(ch, f"channel '{name}': could not be identified ({exc})")
+            except Exception as exc:  # noqa: BLE001 - a bug must not sink the other channels either
+                res = _error_entry(ch, f"channel '{name}': internal error in identify "
+                                       f"({type(exc).__name__}: {exc}); please report it")
+        res["warnings"] = res.get("warnings", []) + [f"channel '{name}': {w.message}" for w in caught]
+        out[name] = res
+    return {"source": source, "software_version": __version__, "channels": out}
+
+
+class ChannelError(Exception):
+    """A channel that cannot be identified; the message names it."""
+
+
+def _error_entry(ch: Channel, message: str) -> dict:
+    n = len(ch)
+    fs = float(ch.sample_rate_hz)
+    return {"error": message, "units": ch.units, "sample_rate_hz": fs, "n_samples": int(n),
+            "duration_s": n / fs if fs > 0 else None, "noise_std": None, "nan_samples": None,
+            "regime": "none", "decay": None, "oscillation": None, "spectrum": None, "segments": [],
+            "warnings": []}
 
 
 def _identify_channel(name: str, ch: Channel, events: list, max_modes: int) -> dict:
     n = len(ch)
     fs = float(ch.sample_rate_hz)
-    if n < 16:
-        raise UserError(f"channel '{name}': {n} samples are too few to identify anything")
+    if not (math.isfinite(fs) and fs > 0):
+        raise ChannelError(f"channel '{name}': sample rate {fs!r} Hz is not a positive number")
+    if n < MIN_SAMPLES:
+        raise ChannelError(f"channel '{name}': {n} samples are too few to identify anything (need {MIN_SAMPLES})")
     try:
         env, segments = find_segments(ch, events, band_hz=ENVELOPE_BAND_HZ)
     except NotIdentifiable as exc:
-        raise UserError(f"channel '{name}': {exc}") from None
+        raise ChannelError(f"channel '{name}': {exc}") from None
     if env.n_nan == n:
-        raise UserError(f"channel '{name}': all {n} samples are NaN")
+        raise ChannelError(f"channel '{name}': all {n} samples are NaN")
     if env.maximum == env.minimum:
-        raise UserError(f"channel '{name}': the signal is flat (every sample is {env.minimum:g} {ch.units})")
+        raise ChannelError(f"channel '{name}': the signal is flat (every sample is {env.minimum:g} {ch.units})")
     channel_warnings = []
-    if env.n_nan:
-        msg = (f"channel '{name}': {env.n_nan} NaN samples in {env.n_holes} hole(s); "
-               f"identified from the clean parts")
-        warnings.warn(msg, NaNHoleWarning, stacklevel=3)
-        channel_warnings.append(msg)
+    long_nan = env.n_nan - env.bridged_samples
+    if env.bridged_holes:
+        channel_warnings.append(
+            f"channel '{name}': {env.bridged_holes} short NaN hole(s) ({env.bridged_samples} samples, at most "
+            f"{BRIDGE_MAX} each) bridged by linear interpolation")
+    if long_nan:
+        channel_warnings.append(
+            f"channel '{name}': {long_nan} NaN samples in {env.n_holes - env.bridged_holes} longer hole(s); "
+            f"the record is split there and each part identified on its own")
     if not segments:
         active = env.amplitude[env.valid]
         if active.size and active.max() > ON * env.floor:
-            raise UserError(f"channel '{name}': the record ({n / fs:.3g} s) is too short for one period "
-                            f"of its oscillation")
-        channel_warnings.append(f"channel '{name}': no oscillation above the noise floor")
-    rows, decays, analyses, too_short = [], [], [], []
-    for i, seg in enumerate(segments):
-        row = _segment_row(i, seg, fs, ch.t0_s)
+            raise ChannelError(f"channel '{name}': the record ({n / fs:.3g} s) is too short for one period "
+                               f"of its oscillation")
+        raise ChannelError(f"channel '{name}': no oscillation above the noise floor "
+                           f"({env.noise_std:.3g} {ch.units} rms)")
+    rows, decays, analyses, errors = [], [], [], []
+    for seg in segments:
+        row = _segment_row(seg, fs, ch.t0_s)
+        extra = []
         try:
             if seg.regime == "decay":
-                parts = _analyze_decay_segment(ch, seg, env.noise_std, max_modes)
-                a, t0 = min(parts, key=lambda p: p[0].chosen.zeta_stderr / abs(p[0].chosen.zeta))
+                parts = _analyze_decay_segment(ch, seg, env.noise_std, events, max_modes)
+                a, t0, release = min(parts, key=lambda p: p[0].chosen.zeta_stderr / abs(p[0].chosen.zeta))
                 row["decay"] = decay_dict(a, t0)
-                row["decay"]["segment"] = i
+                row["decay"]["release"] = release
                 row["clean_parts"] = len(parts)
-                decays.append(row["decay"])
-                analyses.append((i, a))
+                decays.append(row)
+                analyses.append((row, a))
+                extra = _limit_cycle_row(ch, seg, a, t0, row)
             else:
                 row.update(_oscillation(ch, seg))
-        except TooShort as exc:
-            row["error"] = str(exc)
-            too_short.append(str(exc))
         except NotIdentifiable as exc:
             row["error"] = str(exc)
+            errors.append(str(exc))
         rows.append(row)
-    if segments and len(too_short) == len(segments):
-        raise UserError(f"channel '{name}': the record ({n / fs:.3g} s) is too short for one period "
-                        f"({too_short[0]})")
-    decay = combine(decays) if decays else None
+        rows += extra
+    for i, r in enumerate(rows):
+        r["index"] = i
+        if r.get("decay"):
+            r["decay"]["segment"] = i
+            channel_warnings += [f"channel '{name}' segment {i}: {w}" for w in r["decay"]["warnings"]]
+    if len(errors) == len(segments):
+        raise ChannelError(f"channel '{name}': no segment could be identified ({errors[0]})")
+    decay = combine([r["decay"] for r in decays]) if decays else None
     if analyses:
-        best = min(analyses, key=lambda ia: ia[1].chosen.zeta_stderr / abs(ia[1].chosen.zeta))
-        spectrum = spectrum_dict(best[1], best[0])
+        best = min(analyses, key=lambda ra: ra[1].chosen.zeta_stderr / abs(ra[1].chosen.zeta))
+        spectrum = spectrum_dict(best[1], best[0]["index"])
+        noise = best[1].noise.as_dict()
     else:
         spectrum = _oscillation_spectrum(rows)
+        noise = None
     return {
         "units": ch.units,
         "sample_rate_hz": fs,
         "n_samples": int(n),
         "duration_s": n / fs,
         "noise_std": _f(env.noise_std),
+        "noise": noise,
         "nan_samples": int(env.n_nan),
-        "regime": _regime(segments),
+        "bridged_holes": int(env.bridged_holes),
+        "bridged_samples": int(env.bridged_samples),
+        "regime": _regime(rows),
         "decay": decay,
         "oscillation": _main_oscillation(rows),
         "spectrum": spectrum,
@@ -290,9 +396,9 @@ def _identify_channel(name: str, ch: Channel, events: list, max_modes: int) -> d
     }
 
 
-def _segment_row(i: int, seg: Segment, fs: float, t0: float) -> dict:
+def _segment_row(seg: Segment, fs: float, t0: float) -> dict:
     return {
-        "index": i,
+        "index": 0,
         "regime": seg.regime,
         "start_s": float(t0 + seg.start / fs),
         "stop_s": float(t0 + seg.stop / fs),
@@ -326,12 +432,21 @@ def _read_segment(ch: Channel, start: int, stop: int, f_hint_hz: float, skip: in
     return y, q, f
 
 
-def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, max_modes: int):
-    """Read one decay segment, start it at the release, split it at NaN holes and analyse every
-    clean part of at least one period. Returns [(DecayAnalysis, t0_s), ...] with t0_s the
-    channel time of the analysed record's first sample."""
+def _pluck_near(events: list, ch: Channel, lo: int, hi: int) -> int | None:
+    """Raw index of the pluck event in [lo, hi), the latest one if several."""
     fs = float(ch.sample_rate_hz)
-    lead = int(min(seg.start, fs / seg.frequency_hz))
+    idx = [int(round((e.time_s - ch.t0_s) * fs)) for e in events if getattr(e, "kind", None) == "pluck"]
+    idx = [i for i in idx if lo <= i < hi]
+    return max(idx) if idx else None
+
+
+def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: list, max_modes: int):
+    """Find the release of one decay segment, read the decay from there, split it at long NaN
+    holes and analyse every clean part of at least one period. Returns [(DecayAnalysis, t0_s,
+    release dict), ...] with t0_s the channel time of the analysed record's first sample."""
+    fs = float(ch.sample_rate_hz)
+    period_raw = fs / seg.frequency_hz
+    lead = int(min(seg.start, 1.5 * period_raw))
     start = seg.start - lead
     y, q, f = _read_segment(ch, start, seg.stop, seg.frequency_hz, skip=lead)
     period = fs / f / q  # samples of y
@@ -339,24 +454,125 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, max_mode
     good = ~np.isnan(y)
     if not good.any():
         raise NotIdentifiable("no clean samples")
-    release = release_index(np.where(good, y, np.nanmedian(y)), lead / q, period, noise)
+    filled = np.where(good, y, np.nanmedian(y))
+    event = _pluck_near(events, ch, start, seg.start + int(period_raw))
+    safe = release_index(filled, lead / q, period, noise)  # the end of the first swing: after the release
+    around = (event - start) / q if event is not None else None
+    if around is not None and -0.25 * period <= safe - around <= 0.6 * period:
+        lo, hi = int(max(0, around - period / 4)), int(min(y.size, around + period / 4))
+        release = _refine_release(filled, lo, hi, hi, period, f, fs / q, seg)
+        how = "pluck event, refined by the change point"
+    else:
+        lo = int(max(0, safe - 1.25 * period))
+        release = _refine_release(filled, lo, safe, safe, period, f, fs / q, seg)
+        how = "change point of the signal" + (f" (the pluck event at {ch.t0_s + event / fs:.4g} s does not mark "
+                                              f"the release: a grab?)" if event is not None else "")
+    raw_release, analysis = start + release * q, None
+    for _ in range(2):  # the release again from the full model of the decay, if it moved
+        y = read_block_means(ch, raw_release, seg.stop, q)  # from the release: the first block starts there
+        good = ~np.isnan(y)
+        first = _runs(good)[0] if good.any() else (0, 0)
+        if first[0] != 0 or first[1] < period:
+            break
+        analysis = analyze_decay(y[:first[1]], fs / q, noise=noise, frequency_hz=f, max_modes=max_modes)
+        if analysis.fit is None:
+            break
+        moved = _release_from_model(filled, raw_release, start, q, fs, period, analysis)
+        if abs(moved - release) <= 1:
+            break
+        release, raw_release, analysis = moved, start + moved * q, None
     parts = []
-    for a, b in _runs(good[release:]):
-        a, b = a + release, b + release
+    for a, b in _runs(good):
         if b - a < period:
             continue
-        analysis = analyze_decay(y[a:b], fs / q, noise=noise, frequency_hz=f, max_modes=max_modes)
-        t0 = ch.t0_s + (start + a * q + (q - 1) / 2) / fs + analysis.time_offset_s
-        parts.append((analysis, t0))
+        if a == 0 and analysis is not None:
+            part = analysis
+        else:
+            part = analyze_decay(y[a:b], fs / q, noise=noise, frequency_hz=f, max_modes=max_modes)
+        t0 = ch.t0_s + (raw_release + a * q + (q - 1) / 2) / fs + part.time_offset_s
+        info = {"index": int(raw_release + a * q), "time_s": _f(ch.t0_s + (raw_release + a * q) / fs),
+                "from": how if a == 0 else "end of a NaN hole",
+                "event_s": _f(ch.t0_s + event / fs) if event is not None else None}
+        parts.append((part, t0, info))
     if not parts:
         raise TooShort(f"less than one clean period ({1 / f:.3g} s) of decay")
     return parts
+
+
+def _release_from_model(y: np.ndarray, raw_release: int, start: int, q: int, fs: float, period: float,
+                        a: DecayAnalysis) -> int:
+    """The change point (``segment.release_changepoint``) of ``y`` (blocks of q raw samples from
+    raw index ``start``) within half a period of the release, with the decay's full model
+    extrapolated back; in blocks of ``y``."""
+    release = (raw_release - start) // q
+    lo, hi = int(max(0, release - period / 2)), int(min(y.size, release + period / 2))
+    k = int(round(fs / q / a.sample_rate_hz))  # blocks of y per block of the analysed record
+    t = ((np.arange(lo, hi) - release) - (k - 1) / 2) * q / fs
+    return release_changepoint(y, lo, hi, unaveraged(a.fit, k, q / fs).predict(t), a.noise.std * math.sqrt(k))
+
+
+def _refine_release(y: np.ndarray, lo: int, hi: int, fit_from: int, period: float, f_hz: float, fs: float,
+                    seg: Segment) -> int:
+    """The release in y[lo:hi] (``segment.release_changepoint``), the free decay fitted on up to
+    eight periods from ``fit_from`` on (one mode plus offset) and extrapolated back."""
+    stop = int(min(y.size, fit_from + 8 * period))
+    if stop - fit_from < max(8, period) or hi - lo < 3:
+        return fit_from if hi <= lo else lo
+    t = (np.arange(fit_from, stop) - fit_from) / fs
+    sigma0 = max(-seg.rate_per_s, 0.01 * 2 * math.pi * f_hz)
+    try:
+        fit = fit_structure(t, y[fit_from:stop], [sigma0, 2 * math.pi * f_hz], Structure(0, 1, False))
+    except (NotIdentifiable, np.linalg.LinAlgError):
+        return hi
+    tw = (np.arange(lo, hi) - fit_from) / fs
+    noise = float(np.std(fit.residual))
+    return release_changepoint(y, lo, hi, fit.predict(tw), noise)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """[start, stop) of the runs of True in ``mask``."""
     d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+
+
+def _limit_cycle_row(ch: Channel, seg: Segment, a: DecayAnalysis, t0: float, row: dict) -> list[dict]:
+    """A decay whose model settled into a sustained oscillation: the decay row ends where the
+    decaying mode falls below the limit cycle, and a ``limit_cycle`` row follows with the
+    sustained component's amplitude and frequency (and, over a window of at least five periods
+    after the switch, its own growth rate)."""
+    fit = a.raw_fit
+    if fit is None or not fit.structure.sustained:
+        return []
+    main = a.primary
+    amp0 = fit.amplitude(main)[0]
+    lc = _limit_cycle_dict(a)
+    sigma = fit.theta[2 * main]
+    end_s = row["stop_s"]
+    switch = t0 + (math.log(amp0 / lc["amplitude"]) / sigma if amp0 > lc["amplitude"] and sigma > 0 else 0.0)
+    switch = min(max(switch, t0), end_s)
+    row["stop_s"] = float(switch)
+    fs = float(ch.sample_rate_hz)
+    row["stop_index"] = int(round((switch - ch.t0_s) * fs))
+    lc_row = {
+        "index": 0, "regime": "limit_cycle", "start_s": float(switch), "stop_s": end_s,
+        "start_index": row["stop_index"], "stop_index": int(seg.stop), "onset": "decay",
+        "envelope_amplitude": lc["amplitude"], "envelope_rate_per_s": None,
+        "envelope_frequency_hz": lc["frequency_hz"], "decay": None,
+        "amplitude": lc["amplitude"], "amplitude_stderr": lc["amplitude_stderr"],
+        "frequency_hz": lc["frequency_hz"], "frequency_stderr_hz": lc["frequency_stderr_hz"],
+        "growth_rate_per_s": None, "growth_rate_stderr_per_s": None,
+        "from": "the sustained component of the decay's model",
+    }
+    if (end_s - switch) * lc["frequency_hz"] >= 5:
+        tail = Segment(row["stop_index"], int(seg.stop), "limit_cycle", lc["amplitude"], 0.0, 0.0,
+                       lc["frequency_hz"], "decay")
+        try:
+            own = _oscillation(ch, tail)
+            lc_row["growth_rate_per_s"] = own["growth_rate_per_s"]
+            lc_row["growth_rate_stderr_per_s"] = own["growth_rate_stderr_per_s"]
+        except NotIdentifiable:
+            pass
+    return [lc_row]
 
 
 def _oscillation(ch: Channel, seg: Segment) -> dict:
@@ -384,9 +600,10 @@ def _oscillation(ch: Channel, seg: Segment) -> dict:
     c, m = fit.components[0], fit.modes[0]
     growth, growth_se = -c.sigma_per_s, math.sqrt(fit.cov[3, 3])
     mid = (y.size - 1) / 2 / fs_y
+    gain = abs(block_gain(complex(-c.sigma_per_s, c.omega_rad_s), q, 1 / fs))  # of the block means
     return {
-        "amplitude": _f(c.amplitude * math.exp(growth * mid)),
-        "amplitude_stderr": _f(fit.amplitude_stderr[0] * math.exp(growth * mid)),
+        "amplitude": _f(c.amplitude * math.exp(growth * mid) / gain),
+        "amplitude_stderr": _f(fit.amplitude_stderr[0] * math.exp(growth * mid) / gain),
         "frequency_hz": _f(m.fd_hz),
         "frequency_stderr_hz": _f(m.fd_stderr_hz),
         "growth_rate_per_s": _f(growth),
@@ -398,12 +615,31 @@ def _oscillation(ch: Channel, seg: Segment) -> dict:
     }
 
 
-def _regime(segments) -> str:
-    """The regime covering the most time; 'none' without any oscillation."""
-    total: dict[str, int] = {}
-    for s in segments:
-        total[s.regime] = total.get(s.regime, 0) + (s.stop - s.start)
-    return max(total, key=total.get) if total else "none"
+TRANSITION_NAMES = {"growing": "growth", "decay": "decay", "limit_cycle": "limit_cycle"}
+
+
+def _regime(rows: list[dict]) -> str:
+    """The channel's regime: the one regime of its segments (``decay``, ``limit_cycle``,
+    ``growing``), or the transition they show when that is one kind throughout
+    (``decay_to_limit_cycle``, ``growth_to_limit_cycle``, ``limit_cycle_to_decay``, ...: plucks
+    on a running engine repeat it), else the regime covering the most time; ``none``."""
+    seq = [r["regime"] for r in sorted(rows, key=lambda r: r["start_s"]) if "error" not in r]
+    if not seq:
+        return "none"
+    collapsed = [s for i, s in enumerate(seq) if i == 0 or s != seq[i - 1]]
+    if len(collapsed) == 1:
+        return collapsed[0]
+    pairs = {(a, b) for a, b in zip(collapsed[:-1], collapsed[1:])}
+    if len(pairs) == 1:
+        a, b = pairs.pop()
+        return f"{TRANSITION_NAMES[a]}_to_{TRANSITION_NAMES[b]}"
+    if pairs == {("decay", "limit_cycle"), ("limit_cycle", "decay")} and collapsed[0] == "decay":
+        return "decay_to_limit_cycle"  # plucks on a running engine: each decays back to the limit cycle
+    total: dict[str, float] = {}
+    for r in rows:
+        if "error" not in r:
+            total[r["regime"]] = total.get(r["regime"], 0.0) + (r["stop_s"] - r["start_s"])
+    return max(total, key=total.get)
 
 
 def _main_oscillation(rows: list[dict]) -> dict | None:

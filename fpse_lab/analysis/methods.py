@@ -1,17 +1,29 @@
-"""Every decay method on one free-decay record, and the choice of the one to trust.
+"""Every decay method on one free-decay record, the model chosen for it, and the method to trust.
 
-``analyze_decay(x, fs)`` block-averages the record to about SAMPLES_PER_PERIOD samples per
-period (frequency and damping unchanged, noise still white; segment.py), runs
+``analyze_decay(x, fs)`` takes a record that starts at the release. It block-averages it to
+about SAMPLES_PER_PERIOD samples per period (frequency and damping unchanged, segment.py), then:
 
-* ``least_squares``: damped sinusoids plus offset (decay.py), the maximum-likelihood estimator in
-  white noise, with modes added by forward selection (F-test), started from the spectral peak
-  and the log decrement, and from the matrix pencil;
-* ``log_decrement`` (decay.py), ``hilbert`` (FREEVIB, hilbert.py), ``half_power`` and
-  ``matrix_pencil`` (spectrum.py);
+1. **start**: the matrix pencil's strongest mode inside the spectral peak region (spectrum.py);
+2. **model** (decay.Structure, fitted by decay.fit_structure): one damped mode plus offset;
+   then, each kept only if it lowers the Bayesian information criterion (BIC), a linear or
+   quadratic drift of the baseline, a sustained oscillation (a limit cycle the decay settles
+   into), and further damped modes (a displacer seen by the piston's probe), started from
+   what the fit leaves;
+3. **noise** (noise.py): an AR model of the residuals (order by AIC, kept only when the
+   Ljung-Box test says they are not white), then the model refitted on prewhitened data
+   (generalised least squares), twice; its standard errors are those of GLS (or Newey-West
+   when even the whitened residuals are not white);
+4. **cross-checks**: the matrix pencil (on the prewhitened record, with its Cramer-Rao bound
+   under the same noise model) and the spectral peak region; log decrement, Hilbert (FREEVIB,
+   only where it applies: six periods, light damping) and half-power are reported for
+   comparison but never chosen while least squares converged, since their errors do not
+   include their biases.
 
-and chooses: least squares when its residual is at the noise floor (then its standard errors
-are the Cramer-Rao bound), else the first of hilbert, log_decrement, matrix_pencil, half_power
-that gives a damping ratio, with the reason as a sentence.
+The choice: ``least_squares`` when it converged with a damping ratio and its damped frequency
+lies in the spectrum's peak region; when the pencil disagrees beyond 5 combined standard
+errors, a warning says so and the standard errors are widened to cover the disagreement.
+Otherwise the pencil, then Hilbert, log decrement, half-power, under the same two tests, with
+a warning that the chosen method's error does not include its bias.
 """
 
 from __future__ import annotations
@@ -20,36 +32,37 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.special import betainc
 
 from fpse_lab.analysis.decay import (
-    LogDecrement, SinusoidFit, fit_damped_sinusoids, log_decrement, model,
+    LogDecrement, Structure, StructuredFit, fit_structure, log_decrement,
 )
 from fpse_lab.analysis.hilbert import Backbone, freevib
 from fpse_lab.analysis.modal import ModeEstimate, NotIdentifiable
-from fpse_lab.analysis.segment import block_means
+from fpse_lab.analysis.noise import NoiseModel, fit_ar, white, whiten
+from fpse_lab.analysis.segment import block_gain, block_means
 from fpse_lab.analysis.spectrum import (
-    HalfPower, Peak, Pencil, half_power, matrix_pencil, noise_std, noise_std_rel_error, spectral_peak,
+    HalfPower, Peak, Pencil, half_power, matrix_pencil, noise_std, spectral_peak,
 )
 
 METHODS = ("least_squares", "log_decrement", "hilbert", "half_power", "matrix_pencil")
-SAMPLES_PER_PERIOD = 50  # after block averaging (the stderr grows by < 0.1 %)
-MODE_P_VALUE = 1e-3  # F-test level for adding a mode to the least-squares model
-MIN_RESIDUAL_RATIO_LIMIT = 1.1  # residual rms / noise floor that always counts as a fit (model slack)
+HONEST = ("least_squares", "matrix_pencil")  # errors from the model and the noise model
+SAMPLES_PER_PERIOD = 32  # after block averaging (the variance grows by < 0.3 %)
+MAX_BASELINE_ORDER = 2
+DISAGREE_Z = 5.0  # combined standard errors beyond which two honest methods disagree
 
 
 @dataclass(frozen=True)
 class DecayAnalysis:
-    """Every method's result on one decay record (``None`` where it could not run, with the
-    reason in ``errors``), the chosen method and why."""
+    """Every method's result on one decay record (``None`` where it did not run, with the
+    reason in ``errors``), the model, the noise model, the chosen method and why."""
 
     sample_rate_hz: float  # of the block-averaged record the methods saw
     n_samples: int
-    noise_std: float
-    noise_rel_stderr: float  # relative standard error of noise_std
+    noise: NoiseModel
     time_offset_s: float  # of that record's first sample after the first input sample
     peak: Peak
-    fit: SinusoidFit | None
+    peak_region_hz: tuple[float, float]
+    fit: StructuredFit | None
     log_decrement: LogDecrement | None
     backbone: Backbone | None
     half_power: HalfPower | None
@@ -57,6 +70,21 @@ class DecayAnalysis:
     errors: dict = field(default_factory=dict)
     method: str = ""
     reason: str = ""
+    chosen: ModeEstimate | None = None  # the chosen method's estimate, its errors widened if needed
+    warnings: tuple[str, ...] = ()
+    candidates: tuple[dict, ...] = ()  # every model tried: structure, BIC
+    block: int = 1  # raw samples per sample of the analysed record
+
+    @property
+    def raw_fit(self) -> StructuredFit | None:
+        """``fit`` as the model of the raw samples (amplitudes without the block-mean gain)."""
+        if self.fit is None:
+            return None
+        return unaveraged(self.fit, self.block, 1 / (self.sample_rate_hz * self.block))
+
+    @property
+    def noise_std(self) -> float:
+        return self.noise.std
 
     @property
     def primary(self) -> int:
@@ -65,7 +93,7 @@ class DecayAnalysis:
 
     def mode(self, method: str) -> ModeEstimate | None:
         if method == "least_squares":
-            return self.fit.modes[self.primary] if self.fit else None
+            return self.fit.mode(self.primary) if self.fit else None
         if method == "log_decrement":
             return self.log_decrement.mode if self.log_decrement else None
         if method == "hilbert":
@@ -76,59 +104,101 @@ class DecayAnalysis:
             return self.pencil.modes[0].mode if self.pencil else None
         raise KeyError(method)
 
-    @property
-    def chosen(self) -> ModeEstimate:
-        return self.mode(self.method)
-
 
 def analyze_decay(x: np.ndarray, sample_rate_hz: float, *, noise: float | None = None,
-                  frequency_hz: float | None = None, max_modes: int = 3) -> DecayAnalysis:
-    """All methods on one NaN-free free decay ``x`` (starting at the release), and the choice.
+                  frequency_hz: float | None = None, max_modes: int = 3,
+                  limit_cycle: bool = True) -> DecayAnalysis:
+    """All methods on one NaN-free free decay ``x`` that starts at the release, and the choice.
 
-    ``noise`` is the white-noise std of ``x`` if known (from the whole channel, which is more
-    precise than a short record's own spectrum); otherwise it is measured on ``x``. The record
-    is block-averaged to about SAMPLES_PER_PERIOD samples per period of ``frequency_hz`` (by
-    default its spectral peak): that leaves frequency and damping unchanged (segment.py) and
-    keeps the noise white, so every method sees the same, shorter record.
+    ``noise`` is a first guess of the white-noise std of ``x`` (it sets thresholds only; the
+    noise model comes from the residuals); ``frequency_hz`` a rough damped frequency (default:
+    the spectral peak). ``limit_cycle`` allows a sustained oscillation in the model.
     Raises NotIdentifiable if not even a spectral peak can be found.
     """
     x = np.asarray(x, dtype=float)
-    noise_rel = 0.0  # a channel's noise comes from many blocks: precise
     if noise is None or not math.isfinite(noise) or noise <= 0:
         noise = noise_std(x, 0.0, sample_rate_hz)
-        noise_rel = noise_std_rel_error(x.size)
     if frequency_hz is None:
         frequency_hz = spectral_peak(x, sample_rate_hz, noise).freq_hz
     k = averaging_block(sample_rate_hz, frequency_hz)
     y, fs, noise = block_means(x, k), sample_rate_hz / k, noise / math.sqrt(k)
     peak = spectral_peak(y, fs, noise)
+    region = peak_region(y, fs, peak)
     errors: dict[str, str] = {}
+    warns: list[str] = []
 
     def attempt(name, fn, *args, **kw):
         try:
             return fn(*args, **kw)
-        except (NotIdentifiable, np.linalg.LinAlgError) as exc:
+        except (NotIdentifiable, np.linalg.LinAlgError, ValueError) as exc:
             errors[name] = str(exc)
             return None
 
-    ld = attempt("log_decrement", log_decrement, y, fs, noise, peak.freq_hz)
-    pencil = attempt("matrix_pencil", matrix_pencil, y, fs, noise, peak.freq_hz, max_modes=max_modes)
-    fit = attempt("least_squares", _best_fit, y, fs, peak, ld, pencil, noise, max_modes)
+    t = np.arange(y.size) / fs
+    start_pencil = attempt("matrix_pencil", matrix_pencil, y, fs, noise, peak.freq_hz, max_modes=max_modes)
+    fit, candidates = None, []
+    try:
+        fit, candidates = _select_model(t, y, fs, peak, region, start_pencil, noise, max_modes, limit_cycle)
+    except NotIdentifiable as exc:
+        errors["least_squares"] = str(exc)
+    model_noise = fit.noise if fit is not None else white(noise)
+    pencil = start_pencil
+    if fit is not None and not model_noise.white:  # the pencil again, on the prewhitened record
+        pencil = attempt("matrix_pencil", _whitened_pencil, y, fs, model_noise, peak.freq_hz, max_modes)
+    ld = attempt("log_decrement", log_decrement, y, fs, model_noise.std, peak.freq_hz)
+    bb = None
     if fit is not None:
-        errors.pop("least_squares", None)
-        t = np.arange(y.size) / fs
-        primary = primary_mode(fit, t[-1])
-        others = np.delete(fit.params[1:].reshape(-1, 4), primary, axis=0).ravel()
-        clean = y - model(t, np.concatenate([[fit.offset], others]))
-        fd = fit.modes[primary].fd_hz
+        main = fit.mode(primary_mode(fit, t[-1]))
+        if main.zeta < 0.2 and main.fd_hz * t[-1] >= 6:
+            clean = y - _others(fit, t)
+            bb = attempt("hilbert", freevib, clean, fs, model_noise.std, main.fd_hz)
+        else:
+            errors["hilbert"] = (f"not run: FREEVIB needs six periods and zeta below 0.2 "
+                                 f"(zeta {main.zeta:.3g}, {main.fd_hz * t[-1]:.1f} periods)")
     else:
-        clean, fd = y - np.median(y), peak.freq_hz
-    bb = attempt("hilbert", freevib, clean, fs, noise, fd)
-    hp = attempt("half_power", half_power, y, fs, noise)
+        bb = attempt("hilbert", freevib, y - np.median(y), fs, model_noise.std, peak.freq_hz)
+    hp = attempt("half_power", half_power, y, fs, model_noise.std)
     offset = (k - 1) / (2 * sample_rate_hz)
-    result = DecayAnalysis(fs, y.size, noise, noise_rel, offset, peak, fit, ld, bb, hp, pencil, errors)
-    method, reason = _choose(result)
-    return replace(result, method=method, reason=reason)
+    result = DecayAnalysis(fs, y.size, model_noise, offset, peak, region, fit, ld, bb, hp, pencil, errors,
+                           candidates=tuple(candidates), block=k)
+    method, reason, chosen, more = _choose(result)
+    return replace(result, method=method, reason=reason, chosen=chosen, warnings=tuple(warns + more))
+
+
+def unaveraged(fit, k: int, dt: float):
+    """``fit`` (of means of k samples dt apart) as the model of the samples themselves: each
+    exponential exp(s t) has its block-mean gain mean_j exp(s (j - (k-1)/2) dt) divided out."""
+    from dataclasses import replace as _replace
+
+    st = fit.structure
+    beta = fit.beta.copy()
+    nb = st.baseline_order + 1
+    poles = [complex(-fit.theta[2 * i], fit.theta[2 * i + 1]) for i in range(st.n_modes)]
+    if st.sustained:
+        poles.append(complex(0.0, fit.theta[2 * st.n_modes]))
+    for i, s in enumerate(poles):
+        g = block_gain(s, k, dt)
+        c = complex(beta[nb + 2 * i], -beta[nb + 2 * i + 1]) / g
+        beta[nb + 2 * i], beta[nb + 2 * i + 1] = c.real, -c.imag
+    return _replace(fit, beta=beta)
+
+
+def _refine_release(y: np.ndarray, lo: int, hi: int, fit_from: int, period: float, f_hz: float, fs: float,
+                    seg: Segment) -> int:
+    """The release in y[lo:hi] (``segment.release_changepoint``), the free decay fitted on up to
+    eight periods from ``fit_from`` on (one mode plus offset) and extrapolated back."""
+    stop = int(min(y.size, fit_from + 8 * period))
+    if stop - fit_from < max(8, period) or hi - lo < 3:
+        return fit_from if hi <= lo else lo
+    t = (np.arange(fit_from, stop) - fit_from) / fs
+    sigma0 = max(-seg.rate_per_s, 0.01 * 2 * math.pi * f_hz)
+    try:
+        fit = fit_structure(t, y[fit_from:stop], [sigma0, 2 * math.pi * f_hz], Structure(0, 1, False))
+    except (NotIdentifiable, np.linalg.LinAlgError):
+        return hi
+    tw = (np.arange(lo, hi) - fit_from) / fs
+    noise = float(np.std(fit.residual))
+    return release_changepoint(y, lo, hi, fit.predict(tw), noise)
 
 
 def averaging_block(sample_rate_hz: float, frequency_hz: float) -> int:
@@ -136,37 +206,93 @@ def averaging_block(sample_rate_hz: float, frequency_hz: float) -> int:
     return max(1, int(sample_rate_hz // (SAMPLES_PER_PERIOD * frequency_hz))) if frequency_hz > 0 else 1
 
 
-def _best_fit(y, fs, peak: Peak, ld: LogDecrement | None, pencil: Pencil | None,
-              noise: float, max_modes: int) -> SinusoidFit:
-    """Least squares with forward selection of modes.
+def peak_region(y: np.ndarray, fs: float, peak: Peak) -> tuple[float, float]:
+    """The frequencies around the spectral peak where the periodogram stays above a tenth of
+    the peak's, widened by two bins: where the main mode's damped frequency must lie."""
+    P = np.abs(np.fft.rfft(y - y.mean())) ** 2
+    f = np.fft.rfftfreq(y.size, 1 / fs)
+    k = int(np.clip(round(peak.freq_hz / peak.resolution_hz), 1, P.size - 1))
+    level = P[k] / 10
+    lo = k
+    while lo > 1 and P[lo - 1] >= level:
+        lo -= 1
+    hi = k
+    while hi < P.size - 1 and P[hi + 1] >= level:
+        hi += 1
+    df = f[1]
+    return float(max(0.0, f[lo] - 2 * df)), float(f[hi] + 2 * df)
 
-    One mode is started at the spectral peak with the log-decrement damping, and at the
-    pencil's strongest mode; the better fit stays. Then modes are added while one improves the
-    fit significantly (F-test of the nested models, p < MODE_P_VALUE), the best of the
-    candidates each time: starts from the residual (``_residual_modes``: a weak or heavily
-    damped mode the pencil did not resolve next to the main one) and the pencil's other modes.
-    """
-    t = np.arange(y.size) / fs
+
+def _in_region(m: ModeEstimate, region) -> bool:
+    return region[0] <= m.fd_hz <= region[1]
+
+
+def _select_model(t, y, fs, peak: Peak, region, pencil: Pencil | None, noise: float, max_modes: int,
+                  limit_cycle: bool) -> tuple[StructuredFit, list[dict]]:
+    """The model with the lowest BIC (see the module docstring), fitted under its noise model."""
+    starts = []
+    if pencil is not None:
+        starts += [(m.mode.sigma_per_s, 2 * math.pi * m.mode.fd_hz) for m in pencil.modes
+                   if _in_region(m.mode, region)][:1]
     omega0 = 2 * math.pi * peak.freq_hz
-    sigma0 = ld.mode.sigma_per_s if ld is not None else (
-        pencil.modes[0].mode.sigma_per_s if pencil is not None else 0.05 * omega0)
-    pencil_rates = [(m.mode.sigma_per_s, 2 * math.pi * m.mode.fd_hz) for m in pencil.modes] if pencil else []
-    best, error = None, "no start converged"
-    for rates in ([(sigma0, omega0)], pencil_rates[:1]):
-        fit = _try_fit(t, y, rates) if rates else None
-        if fit is not None and (best is None or fit.residual_std < best.residual_std):
-            best = fit
+    starts.append((0.05 * omega0 if not starts else starts[0][0], omega0))
+    best = None
+    for s in starts:
+        f = _try(t, y, list(s), Structure(0, 1, False), None, t[-1])
+        if f is not None and (best is None or f.whitened_rss < best.whitened_rss):
+            best = f
     if best is None:
-        raise NotIdentifiable(f"least squares: {error}")
-    while len(best.components) < max_modes:
-        rates = [(c.sigma_per_s, c.omega_rad_s) for c in best.components]
-        trials = [_try_fit(t, y, [*rates, c]) for c in [*_residual_modes(t, y, best, fs, noise), *pencil_rates[1:]]
-                  if not any(abs(c[1] - w) < 0.05 * w for _, w in rates)]
-        trials = [f for f in trials if f is not None and _f_test(best, f) < MODE_P_VALUE]
-        if not trials:
+        raise NotIdentifiable("least squares: no start converged to an oscillating mode")
+    noise_model = fit_ar(best.residual, best.structure.n_params)
+    tried: list[dict] = []
+
+    def consider(current: StructuredFit, st: Structure, theta0) -> StructuredFit:
+        f = _try(t, y, theta0, st, noise_model, t[-1])
+        tried.append({"structure": st.describe(), "bic": f.bic if f is not None else None})
+        return f if f is not None and f.bic < current.bic else current
+
+    best = _try(t, y, best.theta, best.structure, noise_model, t[-1]) or best
+    tried.append({"structure": best.structure.describe(), "bic": best.bic})
+    for order in range(1, MAX_BASELINE_ORDER + 1):
+        st = replace(best.structure, baseline_order=order)
+        new = consider(best, st, best.theta)
+        if new is best:
             break
-        best = min(trials, key=lambda f: f.residual_std)
-    return best
+        best = new
+    if limit_cycle:
+        main = best.mode(primary_mode(best, t[-1]))
+        if main.zeta > 0:
+            wn = 2 * math.pi * main.fn_hz
+            best = consider(best, replace(best.structure, sustained=True), np.append(best.theta, wn))
+    while best.structure.n_modes < max_modes:
+        st = replace(best.structure, n_modes=best.structure.n_modes + 1)
+        k = 2 * best.structure.n_modes
+        om = best.theta[1:k:2]
+        cands = [c for c in _residual_modes(t, best, fs, noise) if not np.any(np.abs(c[1] - om) < 0.05 * om)]
+        if pencil is not None:
+            cands += [(m.mode.sigma_per_s, 2 * math.pi * m.mode.fd_hz) for m in pencil.modes[1:]
+                      if not np.any(np.abs(2 * math.pi * m.mode.fd_hz - om) < 0.05 * om)]
+        better = best
+        for c in cands:
+            f = consider(best, st, np.concatenate([best.theta[:k], c, best.theta[k:]]))
+            if f.bic < better.bic:
+                better = f
+        if better is best:
+            break
+        best = better
+    for _ in range(2):  # the noise model of the chosen model's residual, and the fit under it
+        noise_model = fit_ar(best.residual, best.structure.n_params)
+        best = _try(t, y, best.theta, best.structure, noise_model, t[-1]) or best
+    return best, tried
+
+
+def _try(t, y, theta0, st: Structure, noise, duration) -> StructuredFit | None:
+    """A fit whose main mode oscillates (``_oscillates``), or None."""
+    try:
+        fit = fit_structure(t, y, theta0, st, noise)
+    except (NotIdentifiable, np.linalg.LinAlgError, ValueError):
+        return None
+    return fit if _oscillates(fit.mode(primary_mode(fit, duration)), duration) else None
 
 
 def _oscillates(m: ModeEstimate, duration: float) -> bool:
@@ -175,122 +301,115 @@ def _oscillates(m: ModeEstimate, duration: float) -> bool:
     return -0.9 < m.zeta < 0.9 and m.fd_hz * duration >= 1 and m.fd_stderr_hz < 0.2 * m.fd_hz
 
 
-def primary_mode(fit: SinusoidFit, duration: float) -> int:
-    """The oscillating mode with the largest rms over the record. Other components may be
-    anything that improves the fit (an overdamped displacer is a pair of real exponentials,
+def primary_mode(fit: StructuredFit, duration: float) -> int:
+    """The oscillating damped mode with the largest rms over the record. Other components may
+    be anything that improves the fit (an overdamped displacer is a pair of real exponentials,
     the zeta -> 1 limit of the model); they are nuisance terms."""
     t = np.linspace(0.0, duration, 512)
-    rms = [math.sqrt(np.mean((c.amplitude * np.exp(-c.sigma_per_s * t)) ** 2)) if _oscillates(m, duration) else -1.0
-           for c, m in zip(fit.components, fit.modes)]
+    rms = []
+    for i in range(fit.structure.n_modes):
+        m = fit.mode(i)
+        amp = fit.amplitude(i)[0]
+        rms.append(math.sqrt(np.mean((amp * np.exp(-m.sigma_per_s * t)) ** 2)) if _oscillates(m, duration) else -1.0)
     return int(np.argmax(rms))
 
 
-def _try_fit(t, y, rates) -> SinusoidFit | None:
-    """A fit whose main mode oscillates (``_oscillates``), or None."""
-    try:
-        fit = fit_damped_sinusoids(t, y, rates)
-    except (NotIdentifiable, np.linalg.LinAlgError):
-        return None
-    duration = t[-1] - t[0]
-    return fit if _oscillates(fit.modes[primary_mode(fit, duration)], duration) else None
+def _others(fit: StructuredFit, t: np.ndarray) -> np.ndarray:
+    """The fitted model without its main mode: baseline, other modes, limit cycle."""
+    st = fit.structure
+    i = primary_mode(fit, t[-1])
+    beta = fit.beta.copy()
+    j = st.baseline_order + 1 + 2 * i
+    beta[j:j + 2] = 0.0
+    return fit.terms(t).basis() @ beta
 
 
-def _residual_modes(t, y, fit: SinusoidFit, fs: float, noise: float) -> list[tuple[float, float]]:
+def _residual_modes(t, fit: StructuredFit, fs: float, noise: float) -> list[tuple[float, float]]:
     """Starts for one more mode from what the fit leaves: the residual's spectral peak below
-    fs / 8 (about six times the main frequency after block averaging; a weak, heavily damped
-    mode is broad and low, and above that band the residual is noise) with the main mode's
-    damping ratio, and the residual's strongest matrix-pencil mode (order 3: one mode and the
-    offset, significant or not)."""
-    main = fit.modes[primary_mode(fit, t[-1])]
-    residual = y - fit.predict(t)
+    fs / 8 with the main mode's damping ratio, and the residual's strongest matrix-pencil mode
+    (order 3: one mode and the offset, significant or not)."""
+    main = fit.mode(primary_mode(fit, t[-1]))
+    residual = fit.residual
     starts = []
     try:
         w = 2 * math.pi * spectral_peak(residual, fs, noise, max_hz=fs / 8).freq_hz
         starts.append((abs(main.zeta) * w, w))
         pencil = matrix_pencil(residual, fs, noise, main.fd_hz, max_modes=1, order=3)
         starts += [(m.mode.sigma_per_s, 2 * math.pi * m.mode.fd_hz) for m in pencil.modes]
-    except NotIdentifiable:
+    except (NotIdentifiable, np.linalg.LinAlgError):
         pass
     return starts
 
 
-def _f_test(small: SinusoidFit, big: SinusoidFit) -> float:
-    """p-value of the F-test that the bigger nested model fits no better than the smaller."""
-    n = small.n_samples
-    p1, p2 = small.params.size, big.params.size
-    rss1, rss2 = small.residual_std**2 * (n - p1), big.residual_std**2 * (n - p2)
-    if rss2 >= rss1:
-        return 1.0
-    F = (rss1 - rss2) / (p2 - p1) / (rss2 / (n - p2))
-    d1, d2 = p2 - p1, n - p2
-    return float(betainc(d2 / 2, d1 / 2, d2 / (d2 + d1 * F)))  # F distribution survival function
+def _whitened_pencil(y, fs, noise: NoiseModel, fd_hint: float, max_modes: int) -> Pencil:
+    """The matrix pencil on the prewhitened record: an AR filter maps every exponential onto
+    itself (times a constant) and the noise onto white innovations, so the pencil's poles are
+    those of the record and its Cramer-Rao bound is that of white noise of the innovation std."""
+    return matrix_pencil(whiten(y, noise)[noise.order:], fs, noise.innovation_std, fd_hint, max_modes=max_modes)
 
 
-def _choose(a: DecayAnalysis) -> tuple[str, str]:
-    """The method to trust, and why. A result counts only if it is a damping ratio: a finite
-    standard error and 0 < zeta < 0.9; a fallback method must also agree with the others, its
-    damped frequency within 25 % of the median of all methods' (one locked onto something else,
-    e.g. a Hilbert envelope of what the fit could not explain, must not be chosen)."""
-    ran = [m for m in (a.mode(name) for name in METHODS) if m is not None and m.fd_hz > 0]
-    reference = float(np.median([m.fd_hz for m in ran])) if ran else math.nan
+WHAT = {
+    "least_squares": "maximum-likelihood (generalised least squares) fit of {model}",
+    "matrix_pencil": "matrix pencil (Hua & Sarkar), errors its Cramer-Rao bound",
+    "hilbert": "Hilbert envelope (FREEVIB)",
+    "log_decrement": "log decrement over all usable peaks",
+    "half_power": "half-power bandwidth",
+}
 
-    def damping(m: ModeEstimate | None) -> bool:
-        return m is not None and math.isfinite(m.zeta_stderr) and 0 < m.zeta < 0.9
 
-    def plausible(m: ModeEstimate | None) -> bool:
-        return damping(m) and abs(m.fd_hz - reference) < 0.25 * reference
-
-    why_not = []
-    if a.fit is not None:
-        m = a.fit.modes[a.primary]
-        ratio = a.fit.residual_std / a.noise_std
-        valid = damping(m)
-        if valid and ratio <= _residual_limit(a):
-            n = len(a.fit.components)
-            reason = (
-                f"least_squares: maximum-likelihood fit of {n} damped mode{'s' if n > 1 else ''} "
-                f"plus offset; the residual rms is {ratio:.2f} x the noise floor, so the model "
-                f"explains the record and its standard errors are the Cramer-Rao bound"
-            )
-            return "least_squares", reason + _nonlinearity_note(a.backbone)
-        why_not.append(
-            f"least_squares residual is {ratio:.1f} x the noise floor (the linear model does not fit)"
-            if valid else "least_squares gave no damping ratio"
-        )
-    else:
-        why_not.append(f"least_squares failed ({a.errors.get('least_squares', '')})")
-    for method, what in (
-        ("hilbert", "Hilbert envelope (model-free in amplitude dependence)"),
-        ("log_decrement", "log decrement over all usable peaks"),
-        ("matrix_pencil", "matrix pencil"),
-        ("half_power", "half-power bandwidth"),
-    ):
-        if plausible(a.mode(method)):
-            return method, f"{method}: {what}, because {'; '.join(why_not)}" + (
-                _nonlinearity_note(a.backbone) if method != "hilbert" else "")
-        why_not.append(f"{method} unavailable ({a.errors.get(method, 'no plausible damping ratio')})")
+def _choose(a: DecayAnalysis) -> tuple[str, str, ModeEstimate, list[str]]:
+    """The method to trust, why, its estimate (errors widened where honest methods disagree)
+    and warnings. A candidate needs a damping ratio (finite stderr, 0 < zeta < 0.9) whose damped
+    frequency lies in the spectrum's peak region."""
+    why_not, warns = [], []
+    lo, hi = a.peak_region_hz
+    for name in ("least_squares", "matrix_pencil", "hilbert", "log_decrement", "half_power"):
+        m = a.mode(name)
+        if m is None:
+            why_not.append(f"{name} did not run ({a.errors.get(name, 'no result')})")
+            continue
+        if not (math.isfinite(m.zeta_stderr) and 0 < m.zeta < 0.9):
+            why_not.append(f"{name} gave no damping ratio (zeta {m.zeta:.3g})")
+            continue
+        if not lo <= m.fd_hz <= hi:
+            why_not.append(f"{name}'s f_d {m.fd_hz:.4g} Hz lies outside the spectral peak ({lo:.4g}-{hi:.4g} Hz)")
+            continue
+        what = WHAT[name].format(model=a.fit.structure.describe() if a.fit else "")
+        if name == "least_squares":
+            noise = a.fit.noise
+            what += (f" in {noise.describe()} noise" + (" (prewhitened)" if not noise.white else "")
+                     + (", Newey-West errors" if a.fit.covariance_kind == "newey_west" else ""))
+        else:
+            if why_not:
+                what += ", because " + "; ".join(why_not)
+            if name not in HONEST:
+                warns.append(f"{name} was chosen; its standard error does not include its bias")
+        chosen = m
+        for other in HONEST:
+            o = a.mode(other)
+            if other == name or o is None or not math.isfinite(o.zeta_stderr):
+                continue
+            widened, note = _cross_check(chosen, o, name, other)
+            if note:
+                warns.append(note)
+                chosen = widened
+        return name, what, chosen, warns
     raise NotIdentifiable("no method gave a damping ratio: " + "; ".join(why_not))
 
 
-def _residual_limit(a: DecayAnalysis) -> float:
-    """Largest residual rms / noise floor of a fitting model: five standard errors of that
-    ratio (the residual variance has 2 / dof relative variance, the noise estimate its own),
-    and never below MIN_RESIDUAL_RATIO_LIMIT."""
-    dof = a.fit.n_samples - a.fit.params.size
-    return max(MIN_RESIDUAL_RATIO_LIMIT, 1 + 5 * math.hypot(a.noise_rel_stderr, math.sqrt(1 / (2 * dof))))
-
-
-def _nonlinearity_note(bb: Backbone | None) -> str:
-    """A note when the backbone's frequency or damping changes with amplitude beyond its noise."""
-    if bb is None or bb.amplitude.size < 3:
-        return ""
-    notes = []
-    for name, v, se, unit in (("fn", bb.fn_hz, bb.fn_stderr_hz, " Hz"), ("zeta", bb.zeta, bb.zeta_stderr, "")):
-        i, j = int(np.argmin(v)), int(np.argmax(v))
-        spread = v[j] - v[i]
-        if spread > 5 * math.hypot(se[i], se[j]) and spread > 0.02 * abs(np.mean(v)):
-            notes.append(f"{name} {v[i]:.4g}-{v[j]:.4g}{unit}")
+def _cross_check(m: ModeEstimate, o: ModeEstimate, name: str, other: str) -> tuple[ModeEstimate, str]:
+    """``m`` with its errors widened to cover the difference to ``o`` when the two differ by
+    more than DISAGREE_Z combined standard errors, and the warning; else (m, "")."""
+    out, notes = {}, []
+    for key, se_key, label in (("zeta", "zeta_stderr", "zeta"), ("fn_hz", "fn_stderr_hz", "f_n")):
+        d = getattr(m, key) - getattr(o, key)
+        se = math.hypot(getattr(m, se_key), getattr(o, se_key))
+        if se > 0 and abs(d) > DISAGREE_Z * se:
+            notes.append(f"{label} {getattr(m, key):.5g} vs {getattr(o, key):.5g} ({abs(d) / se:.1f} sigma)")
+            out[se_key] = math.hypot(getattr(m, se_key), d / 2)
     if not notes:
-        return ""
-    return ("; the Hilbert backbone varies with amplitude (" + ", ".join(notes)
-            + "): a nonlinear spring or damper, so this is an amplitude-averaged value")
+        return m, ""
+    if "fn_stderr_hz" in out:
+        out["fd_stderr_hz"] = math.hypot(m.fd_stderr_hz, out["fn_stderr_hz"])
+    return replace(m, **out), (f"{name} and {other} disagree: {'; '.join(notes)}; the standard error "
+                               f"is widened to cover the difference")

@@ -38,6 +38,7 @@ from fpse_lab.analysis.channel import Channel
 
 ON, OFF = 8.0, 3.0  # envelope thresholds, multiples of the band-passed noise std
 NOISE_BLOCK = 4096  # raw samples per noise estimate
+BRIDGE_MAX = 8  # NaN holes of at most this many samples are bridged by linear interpolation
 
 
 @dataclass(frozen=True)
@@ -53,6 +54,8 @@ class Envelope:
     n_holes: int
     minimum: float  # of the raw samples, NaN ignored
     maximum: float
+    bridged_holes: int = 0  # holes of <= BRIDGE_MAX samples, bridged by interpolation
+    bridged_samples: int = 0
 
 
 @dataclass(frozen=True)
@@ -77,7 +80,7 @@ def channel_envelope(channel: Channel, *, band_hz: tuple[float, float] = (0.3, 1
     r = max(1, int(round(fs_d / rate_hz)))
     lowpass = butter(6, f_hi, fs=fs, output="sos") if q > 1 else None
     highpass = butter(2, f_lo, btype="highpass", fs=fs_d, output="sos")
-    noise, n_nan, n_holes = [], 0, 0
+    noise, n_nan, n_holes, bridged = [], 0, 0, [0, 0]
     nan_tail = False
     lo, hi = math.inf, -math.inf
 
@@ -89,6 +92,13 @@ def channel_envelope(channel: Channel, *, band_hz: tuple[float, float] = (0.3, 1
         for start in range(0, len(channel), chunk):
             x = channel.read(start, min(start + chunk, len(channel)))
             bad = np.isnan(x)
+            if bad.any():
+                x, nb, ns = bridge_short_holes(x)
+                bridged[0] += nb
+                bridged[1] += ns
+                n_nan += ns
+                n_holes += nb
+                bad = np.isnan(x)
             if not bad.all():
                 lo, hi = min(lo, float(np.nanmin(x))), max(hi, float(np.nanmax(x)))
             clean = _longest_clean_run(x, bad)
@@ -150,7 +160,26 @@ def channel_envelope(channel: Channel, *, band_hz: tuple[float, float] = (0.3, 1
         n_holes=n_holes,
         minimum=lo,
         maximum=hi,
+        bridged_holes=bridged[0],
+        bridged_samples=bridged[1],
     )
+
+
+def bridge_short_holes(x: np.ndarray, longest: int = BRIDGE_MAX) -> tuple[np.ndarray, int, int]:
+    """``x`` with every NaN run of at most ``longest`` samples that has finite samples on both
+    sides replaced by the straight line between them; and how many holes and samples that was."""
+    bad = np.isnan(x)
+    if not bad.any():
+        return x, 0, 0
+    d = np.diff(np.concatenate([[0], bad.astype(np.int8), [0]]))
+    starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    short = (stops - starts <= longest) & (starts > 0) & (stops < x.size)
+    if not short.any():
+        return x, 0, 0
+    x = x.copy()
+    for a, b in zip(starts[short], stops[short]):
+        x[a:b] = np.interp(np.arange(a, b), [a - 1, b], [x[a - 1], x[b]])
+    return x, int(short.sum()), int(np.sum(stops[short] - starts[short]))
 
 
 def _longest_clean_run(x: np.ndarray, bad: np.ndarray) -> np.ndarray:
@@ -349,12 +378,29 @@ def block_means(x: np.ndarray, q: int) -> np.ndarray:
     return x[:n].reshape(-1, q).mean(axis=1)
 
 
+def block_gain(s: complex, q: int, dt: float) -> complex:
+    """The factor by which ``block_means`` of blocks of q samples dt apart multiply exp(s t),
+    each block taken at its centre time: mean_j exp(s (j - (q - 1) / 2) dt)."""
+    if q <= 1:
+        return 1.0 + 0j
+    j = np.arange(q) - (q - 1) / 2
+    return complex(np.mean(np.exp(s * j * dt)))
+
+
 def read_block_means(channel: Channel, start: int, stop: int, q: int, chunk: int = 1 << 18) -> np.ndarray:
-    """``block_means`` of the raw samples [start, stop), read chunk by chunk; a block holding a
-    NaN is NaN."""
+    """``block_means`` of the raw samples [start, stop), read chunk by chunk, holes of at most
+    BRIDGE_MAX samples bridged (``bridge_short_holes``); a block holding a longer hole is NaN."""
     chunk = max(q, chunk // q * q)
     stop = start + (stop - start) // q * q
-    out = [block_means(channel.read(s, min(s + chunk, stop)), q) for s in range(start, stop, chunk)]
+    n, m = len(channel), BRIDGE_MAX + 1
+    out = []
+    for s in range(start, stop, chunk):
+        e = min(s + chunk, stop)
+        lo, hi = max(0, s - m), min(n, e + m)  # context so that holes at the edges are bridged too
+        x = channel.read(lo, hi)
+        if np.isnan(x).any():
+            x = bridge_short_holes(x)[0]
+        out.append(block_means(x[s - lo:s - lo + e - s], q))
     return np.concatenate(out) if out else np.empty(0)
 
 
@@ -376,3 +422,21 @@ def release_index(y: np.ndarray, around: int, period: float, noise: float) -> in
     first = int(np.argmax(dev >= top * (1 - eps)))
     below = np.flatnonzero(dev[first:] < top * (1 - 3 * eps))
     return lo + first + (int(below[0]) if below.size else dev.size - first)
+
+
+def release_changepoint(y: np.ndarray, lo: int, hi: int, free: np.ndarray, noise: float) -> int:
+    """The release in ``y[lo:hi]``: ``free`` is a free-decay model of ``y[lo:hi]`` fitted after
+    the release and extrapolated back; every sample from the release on is explained by it,
+    every sample before (a hold, a hand, the rest before a tap) is not and costs (2 noise)^2.
+    The release is the index that minimises that cost plus the squared residuals after it (a
+    change point, by cumulative sums). A hold-release has zero velocity there, so the hold's
+    last samples are within the noise of the decay, and are kept with it: the first swing
+    belongs to the decay."""
+    seg = y[lo:hi]
+    m = seg.size
+    if m < 2:
+        return lo
+    r2 = (seg - free[:m]) ** 2
+    tail = np.concatenate([np.cumsum(r2[::-1])[::-1], [0.0]])  # tail[k] = sum of r2[k:]
+    cost = 4 * noise**2 * np.arange(m + 1) + tail
+    return lo + int(np.argmin(cost[:m]))

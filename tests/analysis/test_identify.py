@@ -7,9 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from fpse_lab.analysis.identify import NaNHoleWarning, displacement_channels, format_text, identify
+from fpse_lab.analysis.identify import displacement_channels, format_text, identify
 from fpse_lab.analysis.methods import METHODS, analyze_decay
-from fpse_lab.errors import UserError
 from fpse_lab.analysis.channel import ArrayChannel
 
 FS = 1000.0
@@ -88,9 +87,9 @@ def test_two_mode_decay_is_separated(make, rng):
                    make.noise_for_snr(50), rng)
     a = analyze_decay(x, FS)
     assert a.method == "least_squares"
-    assert len(a.fit.components) == 2
+    assert a.fit.structure.n_modes == 2
     assert a.chosen.fn_hz == pytest.approx(5.6, rel=1e-4)
-    other = a.fit.modes[1 - a.primary]
+    other = a.fit.mode(1 - a.primary)
     assert other.fn_hz == pytest.approx(3.1, rel=1e-3)
     assert other.zeta == pytest.approx(0.03, rel=0.02)
 
@@ -109,13 +108,13 @@ def test_limit_cycle_and_growth_regimes(rng):
     assert ch["oscillation"]["growth_rate_per_s"] == pytest.approx(0.4, rel=0.01)
 
 
-def test_nan_holes_warn_and_use_the_clean_parts(make, rng):
+def test_nan_holes_are_reported_and_use_the_clean_parts(make, rng):
     t = np.arange(9000) / FS
     x = make.synth(t, 0.3, [make.mode(0.02, 5.0)], 1e-3, rng)
     x[:100] = np.nan  # the recording started late
     x[3000:3100] = np.nan
-    with pytest.warns(NaNHoleWarning, match="200 NaN samples in 2 hole"):
-        ch = identify({"x_p": _channel(x)})["channels"]["x_p"]
+    ch = identify({"x_p": _channel(x)})["channels"]["x_p"]
+    assert any("200 NaN samples in 2 longer hole" in w for w in ch["warnings"])
     assert ch["decay"]["zeta"] == pytest.approx(0.02, rel=0.01)
     assert ch["decay"]["fn_hz"] == pytest.approx(5.0, rel=1e-3)
     assert ch["nan_samples"] == 200
@@ -124,14 +123,22 @@ def test_nan_holes_warn_and_use_the_clean_parts(make, rng):
 @pytest.mark.parametrize("x, message", [
     (np.full(2000, 1.25), "flat"),
     (np.full(2000, np.nan), "all 2000 samples are NaN"),
+    (np.zeros(10), "10 samples are too few"),
     (None, "too short for one period"),
 ])
-def test_bad_signals_are_user_errors(make, rng, x, message):
+def test_bad_signals_are_error_entries_naming_the_channel(make, rng, x, message):
     if x is None:  # a quarter of a 1.59 Hz decay
         t = np.arange(150) / FS
         x = make.synth(t, 0.0, [make.mode(0.05, 1.59, phase=0.0)], 1e-3, rng)
-    with pytest.raises(UserError, match=rf"channel 'x_p': .*{message}"):
-        identify({"x_p": _channel(x)})
+    _, good = make.pluck_train(FS, 5.0, [1.0], 0.05, 4.0, 0.5, 1.0, 1e-3, rng)
+    chans = {"x_p": _channel(x), "x_d": _channel(good, name="x_d")}
+    result = identify(chans)
+    bad = result["channels"]["x_p"]
+    assert "\n" not in bad["error"] and bad["error"].startswith("channel 'x_p': ")
+    assert message in bad["error"]
+    assert bad["decay"] is None and bad["regime"] == "none"
+    assert result["channels"]["x_d"]["decay"]["zeta"] == pytest.approx(0.05, rel=0.02)  # the other channel is not sunk
+    json.dumps(result, allow_nan=False)
 
 
 def test_displacement_channels_by_units():

@@ -79,13 +79,16 @@ def test_long_channel_is_read_in_chunks(make, rng):
     assert env.amplitude.size < x.size / 10
 
 
-def test_block_means_are_means_and_keep_nan_blocks():
-    x = np.arange(20.0)
-    x[7] = np.nan
-    y = read_block_means(ArrayChannel("x", "mm", 1.0, x), 2, 18, 4, chunk=8)
+def test_block_means_bridge_short_holes_and_keep_long_ones_nan():
+    x = np.arange(40.0)
+    x[7] = np.nan  # one sample: bridged by the line between its neighbours
+    x[20:30] = np.nan  # ten samples: longer than BRIDGE_MAX, stays a hole
+    y = read_block_means(ArrayChannel("x", "mm", 1.0, x), 2, 38, 4, chunk=8)
     assert y[0] == pytest.approx(np.mean([2, 3, 4, 5]))
-    assert np.isnan(y[1])
-    assert y[2:] == pytest.approx([11.5, 15.5])
+    assert y[1] == pytest.approx(np.mean([6, 7, 8, 9]))
+    assert y[2] == pytest.approx(np.mean([10, 11, 12, 13]))
+    assert np.isnan(y[4]) and np.isnan(y[5]) and np.isnan(y[6])
+    assert y[7] == pytest.approx(np.mean([30, 31, 32, 33]))
 
 
 def test_release_after_a_hold_is_where_the_hold_ends(make, rng):

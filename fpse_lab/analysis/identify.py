@@ -94,7 +94,7 @@ def decay_dict(a: DecayAnalysis, t0_s: float) -> dict:
         "baseline": _baseline_dict(a) if fit else None,
         "limit_cycle": _limit_cycle_dict(a) if fit and fit.structure.sustained else None,
         "peak_region_hz": [_f(v) for v in a.peak_region_hz],
-        "models_tried": [{"model": c["structure"], "bic": _f(c["bic"])} for c in a.candidates],
+        "models_tried": [{"model": c["structure"], "noise": c["noise"], "bic": _f(c["bic"])} for c in a.candidates],
         "warnings": list(a.warnings),
     }
     return out
@@ -351,6 +351,8 @@ def _identify_channel(name: str, ch: Channel, events: list, max_modes: int) -> d
                 a, t0, release = min(parts, key=lambda p: p[0].chosen.zeta_stderr / abs(p[0].chosen.zeta))
                 row["decay"] = decay_dict(a, t0)
                 row["decay"]["release"] = release
+                if release["time_s"] is not None and release["time_s"] < row["start_s"]:
+                    row["start_s"], row["start_index"] = release["time_s"], release["index"]
                 row["clean_parts"] = len(parts)
                 decays.append(row)
                 analyses.append((row, a))
@@ -362,6 +364,7 @@ def _identify_channel(name: str, ch: Channel, events: list, max_modes: int) -> d
             errors.append(str(exc))
         rows.append(row)
         rows += extra
+    rows = _drop_pluck_rises(rows)
     for i, r in enumerate(rows):
         r["index"] = i
         if r.get("decay"):
@@ -394,6 +397,23 @@ def _identify_channel(name: str, ch: Channel, events: list, max_modes: int) -> d
         "segments": rows,
         "warnings": channel_warnings,
     }
+
+
+def _drop_pluck_rises(rows: list[dict]) -> list[dict]:
+    """A ``growing`` row that a decay's release falls inside is the hand moving the piston,
+    not self-excitation: it is cut at the release, and dropped if less than three periods of
+    it remain."""
+    out = []
+    for i, r in enumerate(rows):
+        nxt = rows[i + 1] if i + 1 < len(rows) else None
+        rel = (nxt or {}).get("decay") and nxt["decay"].get("release", {}).get("time_s")
+        if r["regime"] == "growing" and rel is not None and rel < r["stop_s"]:
+            f = r.get("frequency_hz") or r.get("envelope_frequency_hz") or 0.0
+            if (rel - r["start_s"]) * f < 3:
+                continue
+            r = {**r, "stop_s": float(rel)}
+        out.append(r)
+    return out
 
 
 def _segment_row(seg: Segment, fs: float, t0: float) -> dict:

@@ -243,19 +243,18 @@ def _select_model(t, y, fs, peak: Peak, region, pencil: Pencil | None, noise: fl
             best = f
     if best is None:
         raise NotIdentifiable("least squares: no start converged to an oscillating mode")
-    noise_model = fit_ar(best.residual, best.structure.n_params)
     tried: list[dict] = []
+    noise_model = None  # forward selection under white noise ...
 
     def consider(current: StructuredFit, st: Structure, theta0) -> StructuredFit:
         f = _try(t, y, theta0, st, noise_model, t[-1])
-        tried.append({"structure": st.describe(), "bic": f.bic if f is not None else None})
+        tried.append({"structure": st.describe(), "noise": "white" if noise_model is None else noise_model.describe(),
+                      "bic": f.bic if f is not None else None})
         return f if f is not None and f.bic < current.bic else current
 
-    best = _try(t, y, best.theta, best.structure, noise_model, t[-1]) or best
-    tried.append({"structure": best.structure.describe(), "bic": best.bic})
+    tried.append({"structure": best.structure.describe(), "noise": "white", "bic": best.bic})
     for order in range(1, MAX_BASELINE_ORDER + 1):
-        st = replace(best.structure, baseline_order=order)
-        new = consider(best, st, best.theta)
+        new = consider(best, replace(best.structure, baseline_order=order), best.theta)
         if new is best:
             break
         best = new
@@ -280,10 +279,51 @@ def _select_model(t, y, fs, peak: Peak, region, pencil: Pencil | None, noise: fl
         if better is best:
             break
         best = better
+    if limit_cycle and not best.structure.sustained and best.structure.n_modes > 1:
+        # a second damped mode that neither decays nor grows is the limit cycle
+        main, k = primary_mode(best, t[-1]), 2 * best.structure.n_modes
+        for i in range(best.structure.n_modes):
+            if i != main and abs(best.theta[2 * i]) * t[-1] < 1.0:
+                st = replace(best.structure, n_modes=best.structure.n_modes - 1, sustained=True)
+                theta0 = np.append(np.delete(best.theta[:k], [2 * i, 2 * i + 1]), best.theta[2 * i + 1])
+                best = consider(best, st, theta0)
+                break
+    # ... then the noise model of what is left, and backward elimination under it: coloured
+    # noise looks like structure to a white-noise criterion
+    noise_model = fit_ar(best.residual, best.structure.n_params)
+    if not noise_model.white:
+        best = _try(t, y, best.theta, best.structure, noise_model, t[-1]) or best
+        while True:
+            smaller = [s_t for s_t in _reductions(best, t[-1]) if s_t is not None]
+            better = best
+            for st, theta0 in smaller:
+                f = consider(best, st, theta0)
+                if f.bic < better.bic:
+                    better = f
+            if better is best:
+                break
+            best = better
     for _ in range(2):  # the noise model of the chosen model's residual, and the fit under it
         noise_model = fit_ar(best.residual, best.structure.n_params)
         best = _try(t, y, best.theta, best.structure, noise_model, t[-1]) or best
     return best, tried
+
+
+def _reductions(fit: StructuredFit, duration: float) -> list[tuple[Structure, np.ndarray]]:
+    """The structures one step smaller than ``fit``'s (no limit cycle, a lower baseline order,
+    one damped mode fewer but the main one), with their starting theta."""
+    st, th = fit.structure, fit.theta
+    out = []
+    k = 2 * st.n_modes
+    if st.sustained:
+        out.append((replace(st, sustained=False), th[:k]))
+    if st.baseline_order > 0:
+        out.append((replace(st, baseline_order=st.baseline_order - 1), th))
+    main = primary_mode(fit, duration)
+    for i in range(st.n_modes):
+        if i != main and st.n_modes > 1:
+            out.append((replace(st, n_modes=st.n_modes - 1), np.delete(th, [2 * i, 2 * i + 1])))
+    return out
 
 
 def _try(t, y, theta0, st: Structure, noise, duration) -> StructuredFit | None:

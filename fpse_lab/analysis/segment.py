@@ -239,6 +239,15 @@ def find_segments(channel: Channel, events: Iterable = (), **envelope_options) -
     regions split where the envelope rises by a factor 3 or more.
     """
     env = channel_envelope(channel, **envelope_options)
+    # The high-pass that removes the rest offset answers a pluck's hold (a step) with a slow
+    # transient that beats with the oscillation for 1 / f_lo; once the oscillation's frequency
+    # is known, the envelope is made again with the high-pass a fifth of it.
+    band = envelope_options.get("band_hz", (0.3, 150.0))
+    loud = env.valid & (env.amplitude > ON * env.floor)
+    if loud.sum() >= 3:
+        f_dom = _weighted_median(env.frequency_hz[loud], env.amplitude[loud] ** 2)
+        if f_dom > 8 * band[0]:
+            env = channel_envelope(channel, **{**envelope_options, "band_hz": (f_dom / 5, band[1])})
     spp = env.samples_per_point
     plucks = sorted(
         int((e.time_s - channel.t0_s) * channel.sample_rate_hz) // spp
@@ -251,7 +260,7 @@ def find_segments(channel: Channel, events: Iterable = (), **envelope_options) -
         else:
             cuts, onset = _rises(env.amplitude[a:b], a), "envelope"
         bounds = [a, *cuts, b]
-        pieces += [(pa, pb, onset) for pa, pb in zip(bounds[:-1], bounds[1:])]
+        pieces += [(pa, pb, onset) for pa, pb in zip(bounds[:-1], bounds[1:]) if pb - pa >= 3]
     n = len(channel)
     out = []
     for k, (pa, pb, onset) in enumerate(pieces):
@@ -330,7 +339,9 @@ def _classify(env: Envelope, pa: int, pb: int, onset: str) -> list[Segment]:
 
     # a pluck rises within about a period; growth slower than doubling per period is self-excited
     one_period_before = max(0, reach - int(min(period, t[-1]) * env.rate_hz))
-    if t[reach] >= 3 * period and a[reach] >= 3 * a[0] and a[one_period_before] >= 0.5 * a[reach]:
+    rise_f = _weighted_median(env.frequency_hz[pa:pa + reach + 1], a[:reach + 1] ** 2) if reach > 0 else 0.0
+    if (t[reach] >= 3 * period and a[reach] >= 3 * a[0] and a[one_period_before] >= 0.5 * a[reach]
+            and abs(rise_f - f) < 0.3 * f):  # a step's transient (a hold) does not oscillate at f
         seg(0, reach + 1, "growing", a[reach])
     fall_slope, _ = _log_slope(t[last:], a[last:]) if a.size - last >= 3 else (0.0, 0.0)
     tau = -1.0 / fall_slope if fall_slope < 0 else math.inf

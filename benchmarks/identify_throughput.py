@@ -1,35 +1,44 @@
-"""Throughput and memory of ``identify`` on a one-hour run sampled at 10 kHz.
+"""Throughput and memory of ``fpse-lab identify`` (the CLI) on a long run, beside a minimal pipeline.
 
-The run is written with h5py into a temporary directory, chunk by chunk, as the run writer lays
-it out: a group /channels with a 1-D dataset x_p (float32, attributes units = mm,
-sample_rate_hz, t0_s). The signal is what the lab records: a probe rest offset (1.5 mm) with a
-slow thermal drift (0.05 mm over an hour), white noise (2 um), and a pluck every 4 s (jittered): a hold at +0.5 mm,
-then a free decay of the piston (zeta 0.21, 5.6 Hz, like the second arrangement) with a weak
-displacer mode (4 %, zeta 0.1, 3.1 Hz). It is read back through ``H5Channel`` (lazily, chunk by
-chunk); no pluck events are given, so the decays are found from the envelope.
+The run (default 10 min at 10 kHz) is written with h5py into a temporary directory as the run
+writer lays it out: /channels/x_p (float32; units mm, sample_rate_hz, t0_s). The signal is
+what the lab records: a probe rest offset (1.5 mm) with a slow thermal drift, white noise
+(2 um), and a pluck every 4 s (jittered): a hold at +0.5 mm, then a free decay of the piston
+(zeta 0.21, 5.6 Hz, like the second arrangement) with a weak displacer mode (4 %, zeta 0.1,
+3.1 Hz). No pluck events: the decays are found from the signal.
 
-Printed: samples per second of ``identify``, its peak traced memory (tracemalloc, a second
-run) and the process's maximum resident size, and how well the decays were found and
-identified.
+Measured, in the same run:
 
-    python benchmarks/identify_throughput.py [--hours 1] [--rate 10000] [--keep DIR]
+* ``fpse-lab identify RUN --json --no-store`` as a subprocess (wall time including start-up;
+  peak RSS from the kernel's accounting of the child);
+* the baseline: a minimal pipeline a competent user would write in the same process: read the
+  channel, cut it at the known releases (the truth, which identify must find itself), and fit
+  two damped modes plus offset to each decay with scipy's least_squares (block-averaged to 32
+  samples per period, started from the true parameters: the least work that gives the same
+  accuracy);
+
+each alone and with ``--load N`` busy processes (pure-Python loops, one per core) running
+beside it, so the ratio loaded / alone is measured on the same machine in the same minute.
+
+    python benchmarks/identify_throughput.py [--minutes 10] [--rate 10000] [--load 2] [--repeat 1]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import multiprocessing as mp
+import os
 import resource
+import subprocess
+import sys
 import tempfile
 import time
-import tracemalloc
 from pathlib import Path
 
 import h5py
 import numpy as np
-
-from fpse_lab.analysis.identify import identify
-from fpse_lab.runs.h5channel import H5Channel
 
 OFFSET_MM, DRIFT_MM, DRIFT_PERIOD_S, NOISE_MM = 1.5, 0.05, 3600.0, 0.002
 AMPLITUDE_MM, HOLD_S, PERIOD_S = 0.5, 0.3, 4.0
@@ -67,64 +76,137 @@ def signal(t: np.ndarray, releases: np.ndarray) -> np.ndarray:
 
 
 def write_run(path: Path, duration: float, rate: float, rng) -> np.ndarray:
+    """The run, written by the project's own RunWriter from acquisition documents."""
+    from fpse_lab.runs.writer import RunWriter, now_iso
+
     n = int(duration * rate)
     releases = pluck_times(duration, rng)
-    with h5py.File(path, "w") as f:
-        ds = f.create_group("channels").create_dataset("x_p", shape=(n,), dtype="f4", chunks=(1 << 16,))
-        ds.attrs.update(units="mm", sample_rate_hz=rate, t0_s=0.0)
+    with RunWriter(path) as w:
+        w({"kind": "start", "time": now_iso(), "setup_name": "throughput", "setup_text": "name: throughput\n",
+           "setup_path": "", "software_version": "bench", "metadata": {"duration_s": duration}})
+        w({"kind": "descriptor", "streams": {"channels": {"sample_rate_hz": rate, "attrs": {}, "fields": {
+            "x_p": {"units": "mm", "dtype": "float32", "description": "synthetic piston displacement"}}}}})
         for start in range(0, n, CHUNK):
             t = np.arange(start, min(start + CHUNK, n)) / rate
-            ds[start:start + t.size] = signal(t, releases) + NOISE_MM * rng.standard_normal(t.size)
+            w({"kind": "block", "stream": "channels", "time": t,
+               "data": {"x_p": (signal(t, releases) + NOISE_MM * rng.standard_normal(t.size)).astype(np.float32)}})
+        w({"kind": "stop", "status": "complete", "reason": "", "time": now_iso()})
     return releases
 
 
-def run_identify(path: Path):
+def run_cli(path: Path) -> tuple[float, dict, float]:
+    """Wall time, parsed JSON and peak RSS [MB] of ``fpse-lab identify PATH --json --no-store``."""
+    cli = Path(sys.executable).with_name("fpse-lab")
+    cmd = [str(cli)] if cli.exists() else [sys.executable, "-m", "fpse_lab"]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen([*cmd, "identify", str(path), "--json", "--no-store"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    out, err = proc.communicate()
+    elapsed = time.perf_counter() - t0
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)  # the largest child so far: this CLI run
+    if proc.returncode != 0:
+        raise SystemExit(f"fpse-lab identify failed ({proc.returncode}): {err.strip()}")
+    return elapsed, json.loads(out), ru.ru_maxrss / 1024
+
+
+def minimal_pipeline(path: Path, releases: np.ndarray) -> tuple[float, list[tuple[float, float]]]:
+    """The baseline: known releases, two damped modes + offset per decay by least squares."""
+    from scipy.optimize import least_squares
+
+    t0 = time.perf_counter()
     with h5py.File(path, "r") as f:
-        ch = H5Channel(f["channels/x_p"], "x_p")
-        return identify({"x_p": ch}, source=str(path)), len(ch)
+        ds = f["channels/x_p"]
+        fs = float(ds.attrs["sample_rate_hz"])
+        x = ds[()].astype(np.float64)
+    zeta, fn = PISTON
+    wn = 2 * math.pi * fn
+    p_true = [zeta * wn, wn * math.sqrt(1 - zeta**2), DISPLACER[1] * 2 * math.pi * DISPLACER[2],
+              2 * math.pi * DISPLACER[2] * math.sqrt(1 - DISPLACER[1] ** 2)]
+    k = int(fs // (32 * fn))
+    out = []
+    for r, nxt in zip(releases, np.append(releases[1:], np.inf)):
+        i0, i1 = int(math.ceil(r * fs)), int(min((nxt - HOLD_S) * fs, x.size))
+        y = x[i0:i1][: (i1 - i0) // k * k].reshape(-1, k).mean(axis=1)
+        t = (np.arange(y.size) * k + (k - 1) / 2) / fs
+
+        def resid(p):
+            e1, e2 = np.exp(-p[0] * t), np.exp(-p[2] * t)
+            A = np.column_stack([np.ones_like(t), e1 * np.cos(p[1] * t), e1 * np.sin(p[1] * t),
+                                 e2 * np.cos(p[3] * t), e2 * np.sin(p[3] * t)])
+            c, *_ = np.linalg.lstsq(A, y, rcond=None)
+            return A @ c - y
+
+        sol = least_squares(resid, p_true, method="lm")
+        s, w = sol.x[0], sol.x[1]
+        out.append((s / math.hypot(s, w), math.hypot(s, w) / (2 * math.pi)))
+    return time.perf_counter() - t0, out
+
+
+def _spin(stop):
+    while not stop.is_set():
+        sum(i * i for i in range(10_000))
+
+
+def with_load(n: int, fn, *args):
+    if n <= 0:
+        return fn(*args)
+    stop = mp.Event()
+    procs = [mp.Process(target=_spin, args=(stop,), daemon=True) for _ in range(n)]
+    for p in procs:
+        p.start()
+    time.sleep(0.5)
+    try:
+        return fn(*args)
+    finally:
+        stop.set()
+        for p in procs:
+            p.join()
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--hours", type=float, default=1.0)
+    ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--rate", type=float, default=10_000.0)
-    ap.add_argument("--keep", help="write the run file into this directory and keep it")
+    ap.add_argument("--load", type=int, default=2, help="busy processes beside the loaded runs")
+    ap.add_argument("--repeat", type=int, default=1)
     args = ap.parse_args()
     rng = np.random.default_rng(2024)
-    duration = args.hours * 3600
+    duration = args.minutes * 60
     with tempfile.TemporaryDirectory() as tmp:
-        path = Path(args.keep or tmp) / "throughput.h5"
-        t0 = time.perf_counter()
+        path = Path(tmp) / "throughput.h5"
         releases = write_run(path, duration, args.rate, rng)
-        print(f"wrote {path.stat().st_size / 1e6:.0f} MB ({duration:.0f} s at {args.rate:g} Hz, "
-              f"{releases.size} plucks) in {time.perf_counter() - t0:.1f} s")
-        rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        t0 = time.perf_counter()
-        result, n = run_identify(path)
-        elapsed = time.perf_counter() - t0
-        rss_after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        tracemalloc.start()
-        run_identify(path)
-        _, peak = tracemalloc.get_traced_memory()
-        tracemalloc.stop()
+        n = int(duration * args.rate)
+        print(f"run: {n} samples ({duration:.0f} s at {args.rate:g} Hz), {releases.size} plucks, "
+              f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
+        rows = {}
+        for label, load in (("alone", 0), (f"{args.load} busy", args.load)):
+            best_cli, best_min = math.inf, math.inf
+            for _ in range(args.repeat):
+                t_cli, result, rss = with_load(load, run_cli, path)
+                t_min, fits = with_load(load, minimal_pipeline, path, releases)
+                best_cli, best_min = min(best_cli, t_cli), min(best_min, t_min)
+            rows[label] = (best_cli, best_min, rss, result, fits)
+            print(f"{label:>8}: fpse-lab identify {best_cli:.2f} s = {n / best_cli / 1e6:.2f} M samples/s "
+                  f"(peak RSS {rss:.0f} MB); minimal pipeline {best_min:.2f} s = {n / best_min / 1e6:.2f} M samples/s; "
+                  f"identify / minimal {best_cli / best_min:.2f}")
+        (a_cli, a_min, *_), (l_cli, l_min, *_) = rows.values()
+        print(f"loaded / alone: identify {l_cli / a_cli:.2f}x, minimal pipeline {l_min / a_min:.2f}x")
+        _, _, _, result, fits = rows["alone"]
     ch = result["channels"]["x_p"]
     decays = [s for s in ch["segments"] if s["regime"] == "decay" and s.get("decay")]
-    starts = np.array([s["decay"]["start_s"] for s in decays])
-    matched = np.array([np.min(np.abs(starts - r)) < 1 / PISTON[1] for r in releases]) if starts.size else np.zeros(1, bool)
-    zetas = np.array([s["decay"]["zeta"] for s in decays])
-    fns = np.array([s["decay"]["fn_hz"] for s in decays])
-    print(f"identify: {n} samples in {elapsed:.1f} s = {n / elapsed:,.0f} samples/s")
-    print(f"memory: peak traced {peak / 1e6:.1f} MB (the raw channel would be {n * 8 / 1e6:.0f} MB as float64); "
-          f"max resident {rss_after / 1024:.0f} MB (before identify {rss_before / 1024:.0f} MB)")
-    print(f"segments: {len(ch['segments'])} ({len(decays)} decays identified) for {releases.size} plucks; "
-          f"{matched.sum()} plucks matched by a decay starting within one period")
-    if decays:
-        print(f"per decay: zeta median {np.median(zetas):.4f} (IQR {np.subtract(*np.percentile(zetas, [75, 25])):.4f}), "
-              f"fn median {np.median(fns):.4f} Hz (IQR {np.subtract(*np.percentile(fns, [75, 25])):.4f}); "
-              f"truth {PISTON[0]}, {PISTON[1]} Hz")
-        d = ch["decay"]
-        print(f"channel decay: zeta {d['zeta']:.5f} ± {d['zeta_stderr']:.2g}, fn {d['fn_hz']:.5f} ± "
-              f"{d['fn_stderr_hz']:.2g} Hz [{d['method']}]; {d['reason'][:160]}")
+    starts = np.array([s["decay"]["release"]["time_s"] for s in decays])
+    lag = np.array([np.min(np.abs(starts - r)) for r in releases]) if starts.size else np.full(1, np.inf)
+    z = np.array([s["decay"]["zeta"] for s in decays])
+    f = np.array([s["decay"]["fn_hz"] for s in decays])
+    zm = np.array([v[0] for v in fits])
+    print(f"identify: {len(decays)} decays for {releases.size} plucks; release found within "
+          f"{np.percentile(lag, 95) * 1e3:.1f} ms (95 %) of the truth; per decay zeta median {np.median(z):.4f} "
+          f"(IQR {np.subtract(*np.percentile(z, [75, 25])):.4f}), fn {np.median(f):.4f} Hz; regime {ch['regime']}")
+    print(f"minimal:  zeta median {np.median(zm):.4f} (IQR {np.subtract(*np.percentile(zm, [75, 25])):.4f}); "
+          f"truth {PISTON[0]}, {PISTON[1]} Hz")
+    d = ch["decay"]
+    print(f"channel decay: zeta {d['zeta']:.5f} ± {d['zeta_stderr']:.2g}, fn {d['fn_hz']:.5f} ± "
+          f"{d['fn_stderr_hz']:.2g} Hz [{d['method']}]")
 
 
 if __name__ == "__main__":

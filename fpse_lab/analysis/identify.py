@@ -56,6 +56,7 @@ LENGTH_UNITS = {"m", "mm", "um", "µm", "μm", "in", "mil"}
 MAX_WINDOW_PERIODS = 50  # of a limit cycle or growth, read for its amplitude and frequency
 ENVELOPE_BAND_HZ = (0.3, 150.0)  # frequencies the segmentation looks for
 MIN_SAMPLES = 16
+RELEASE_PASSES = 2
 
 
 class TooShort(NotIdentifiable):
@@ -476,7 +477,8 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
         raise NotIdentifiable("no clean samples")
     filled = np.where(good, y, np.nanmedian(y))
     event = _pluck_near(events, ch, start, seg.start + int(period_raw))
-    safe = release_index(filled, lead / q, period, noise)  # the end of the first swing: after the release
+    # after the release for sure: the end of the first swing, and not before the envelope's peak
+    safe = int(min(y.size - 1, max(release_index(filled, lead / q, period, noise), lead / q) + period / 4))
     around = (event - start) / q if event is not None else None
     if around is not None and -0.25 * period <= safe - around <= 0.6 * period:
         lo, hi = int(max(0, around - period / 4)), int(min(y.size, around + period / 4))
@@ -488,7 +490,7 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
         how = "change point of the signal" + (f" (the pluck event at {ch.t0_s + event / fs:.4g} s does not mark "
                                               f"the release: a grab?)" if event is not None else "")
     raw_release, analysis = start + release * q, None
-    for _ in range(2):  # the release again from the full model of the decay, if it moved
+    for _ in range(RELEASE_PASSES):  # the release again from the full model of the decay, if it moved
         y = read_block_means(ch, raw_release, seg.stop, q)  # from the release: the first block starts there
         good = ~np.isnan(y)
         first = _runs(good)[0] if good.any() else (0, 0)
@@ -528,7 +530,8 @@ def _release_from_model(y: np.ndarray, raw_release: int, start: int, q: int, fs:
     lo, hi = int(max(0, release - period / 2)), int(min(y.size, release + period / 2))
     k = int(round(fs / q / a.sample_rate_hz))  # blocks of y per block of the analysed record
     t = ((np.arange(lo, hi) - release) - (k - 1) / 2) * q / fs
-    return release_changepoint(y, lo, hi, unaveraged(a.fit, k, q / fs).predict(t), a.noise.std * math.sqrt(k))
+    noise = float(np.std(a.fit.residual)) * math.sqrt(k)
+    return release_changepoint(y, lo, hi, unaveraged(a.fit, k, q / fs).predict(t), noise)
 
 
 def _refine_release(y: np.ndarray, lo: int, hi: int, fit_from: int, period: float, f_hz: float, fs: float,

@@ -46,7 +46,7 @@ from fpse_lab.analysis.spectrum import (
 
 METHODS = ("least_squares", "log_decrement", "hilbert", "half_power", "matrix_pencil")
 HONEST = ("least_squares", "matrix_pencil")  # errors from the model and the noise model
-SAMPLES_PER_PERIOD = 32  # after block averaging (the variance grows by < 0.3 %)
+SAMPLES_PER_PERIOD = 24  # after block averaging (the variance grows by < 0.3 %)
 MAX_BASELINE_ORDER = 2
 DISAGREE_Z = 5.0  # combined standard errors beyond which two honest methods disagree
 
@@ -258,19 +258,14 @@ def _select_model(t, y, fs, peak: Peak, region, pencil: Pencil | None, noise: fl
         if new is best:
             break
         best = new
-    if limit_cycle:
-        main = best.mode(primary_mode(best, t[-1]))
-        if main.zeta > 0:
-            wn = 2 * math.pi * main.fn_hz
-            best = consider(best, replace(best.structure, sustained=True), np.append(best.theta, wn))
     while best.structure.n_modes < max_modes:
         st = replace(best.structure, n_modes=best.structure.n_modes + 1)
         k = 2 * best.structure.n_modes
         om = best.theta[1:k:2]
-        cands = [c for c in _residual_modes(t, best, fs, noise) if not np.any(np.abs(c[1] - om) < 0.05 * om)]
+        cands = _residual_modes(t, best, fs, noise)
         if pencil is not None:
-            cands += [(m.mode.sigma_per_s, 2 * math.pi * m.mode.fd_hz) for m in pencil.modes[1:]
-                      if not np.any(np.abs(2 * math.pi * m.mode.fd_hz - om) < 0.05 * om)]
+            cands += [(m.mode.sigma_per_s, 2 * math.pi * m.mode.fd_hz) for m in pencil.modes[1:]]
+        cands = _distinct(cands, om)[:2]
         better = best
         for c in cands:
             f = consider(best, st, np.concatenate([best.theta[:k], c, best.theta[k:]]))
@@ -279,6 +274,13 @@ def _select_model(t, y, fs, peak: Peak, region, pencil: Pencil | None, noise: fl
         if better is best:
             break
         best = better
+    if limit_cycle:
+        main = best.mode(primary_mode(best, t[-1]))
+        if main.zeta > 0:
+            wn = 2 * math.pi * main.fn_hz
+            f = consider(best, replace(best.structure, sustained=True), np.append(best.theta, wn))
+            if f is not best and region[0] <= f.omega_lc()[0] / (2 * math.pi) <= region[1]:
+                best = f  # a limit cycle of the mode oscillates in its spectral peak
     if limit_cycle and not best.structure.sustained and best.structure.n_modes > 1:
         # a second damped mode that neither decays nor grows is the limit cycle
         main, k = primary_mode(best, t[-1]), 2 * best.structure.n_modes
@@ -305,8 +307,20 @@ def _select_model(t, y, fs, peak: Peak, region, pencil: Pencil | None, noise: fl
             best = better
     for _ in range(2):  # the noise model of the chosen model's residual, and the fit under it
         noise_model = fit_ar(best.residual, best.structure.n_params)
+        if noise_model.white and best.noise.white:
+            break
         best = _try(t, y, best.theta, best.structure, noise_model, t[-1]) or best
     return best, tried
+
+
+def _distinct(cands: list[tuple[float, float]], omegas: np.ndarray) -> list[tuple[float, float]]:
+    """Starting (sigma, omega) pairs more than 5 % in frequency from each other and from ``omegas``."""
+    out: list[tuple[float, float]] = []
+    for c in cands:
+        taken = np.concatenate([omegas, [o[1] for o in out]])
+        if c[1] > 0 and not np.any(np.abs(c[1] - taken) < 0.05 * max(c[1], 1e-12)):
+            out.append(c)
+    return out
 
 
 def _reductions(fit: StructuredFit, duration: float) -> list[tuple[Structure, np.ndarray]]:

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.fft import next_fast_len
-from scipy.linalg import hankel
+from scipy.linalg import eigh, hankel
 from scipy.signal import hilbert
 
 from fpse_lab.analysis.crb import cramer_rao_bound
@@ -178,7 +178,7 @@ class Pencil:
 
 
 def matrix_pencil(x: np.ndarray, sample_rate_hz: float, noise: float, fd_hint_hz: float,
-                  *, max_modes: int = 3, max_samples: int = 800, order: int | None = None) -> Pencil:
+                  *, max_modes: int = 3, max_samples: int = 400, order: int | None = None) -> Pencil:
     """Damped modes and offset of ``x`` by the matrix pencil method.
 
     The record is shortened by block averaging (which maps every exponential exp(s t) onto
@@ -200,8 +200,10 @@ def matrix_pencil(x: np.ndarray, sample_rate_hz: float, noise: float, fd_hint_hz
     if L < 2 * max_modes + 2:
         raise NotIdentifiable(f"{N} samples are too few for the matrix pencil")
     Y = hankel(y[: N - L], y[N - L - 1:])  # (N-L) x (L+1)
-    # right singular vectors and singular values of Y from the eigenvectors of Y^T Y
-    eigval, eigvec = np.linalg.eigh(Y.T @ Y)
+    # right singular vectors and singular values of Y from the eigenvectors of Y^T Y: only the
+    # largest 2 max_modes + 2 are needed
+    top = min(L + 1, 2 * max_modes + 2)
+    eigval, eigvec = eigh(Y.T @ Y, subset_by_index=[L + 1 - top, L], driver="evr")
     s = np.sqrt(np.clip(eigval[::-1], 0, None))
     threshold = 1.5 * sig * (math.sqrt(N - L) + math.sqrt(L + 1))
     if order is None:

@@ -1,6 +1,7 @@
 """End to end: record the thesis's rigs on the simulated rig, identify them from the run file."""
 
 import json
+import math
 from pathlib import Path
 
 import h5py
@@ -71,3 +72,23 @@ def _datasets(path):
     with h5py.File(path, "r") as f:
         f.visititems(take)
     return out
+
+
+@pytest.mark.parametrize("name", ["config1", "config2"])
+def test_probe_channel_agrees_with_the_fit_of_the_true_displacement(runs, name):
+    """The simulator's own truth: identify on the recorded probe channel (noise, probe
+    calibration, quantisation) and identify on /sim's noiseless x_p_true of the same run give
+    the same decay within the probe channel's standard errors (the truth's are far smaller)."""
+    from fpse_lab.analysis.channel import ArrayChannel
+    from fpse_lab.analysis.identify import identify
+    from fpse_lab.runs.reader import open_run
+
+    with open_run(runs[name]) as run:
+        probe = identify(run.channels, run.events)["channels"]["x_p"]["decay"]
+        ch = run.channels["x_p"]
+        with h5py.File(runs[name], "r") as f:
+            true = f["sim/x_p_true"][:]
+        truth = identify({"x_p": ArrayChannel("x_p", "m", ch.sample_rate_hz, true, ch.t0_s)},
+                         run.events)["channels"]["x_p"]["decay"]
+    for key, se in (("zeta", "zeta_stderr"), ("fn_hz", "fn_stderr_hz")):
+        assert abs(probe[key] - truth[key]) < 4 * math.hypot(probe[se], truth[se]), key

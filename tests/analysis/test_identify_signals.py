@@ -1,0 +1,141 @@
+"""identify on the signals of issue 10: coloured noise, drift, a decay into a limit cycle,
+short records, NaN holes; against the truth that made them and its Cramer-Rao bound."""
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+
+from fpse_lab.analysis.channel import ArrayChannel
+from fpse_lab.analysis.decay import DampedSinusoid
+from fpse_lab.analysis.identify import identify
+from fpse_lab.analysis.noise import ar1_with_corner, fit_ar, white, whiten
+
+FS = 1000.0
+
+
+@dataclass
+class Event:
+    time_s: float
+    kind: str
+    detail: dict
+
+
+def _pluck(rng, zeta, fn, snr_db, *, hold=0.3, duration=3.0, noise="white", drift=0.0, lc=0.0, phase=None):
+    """Hold at the release position, then a free decay of amplitude 1 (mm) from a random phase."""
+    wn = 2 * math.pi * fn
+    s, wd = zeta * wn, wn * math.sqrt(1 - zeta**2)
+    n_hold, n = int(hold * FS), int((hold + duration) * FS)
+    t = np.arange(n) / FS
+    tt = t[n_hold:] - hold
+    phase = rng.uniform(-math.pi, math.pi) if phase is None else phase
+    x = np.empty(n)
+    x[n_hold:] = 1.0 + np.exp(-s * tt) * np.cos(wd * tt - phase) + lc * np.cos(wn * tt - 1.0)
+    x[:n_hold] = x[n_hold]
+    x += drift * (t - hold) / duration
+    sigma = 1 / math.sqrt(2) / 10 ** (snr_db / 20)
+    if noise == "ar1":
+        model = ar1_with_corner(sigma, 50.0, FS)
+        e = model.innovation_std * rng.standard_normal(n)
+        e[0] = sigma * rng.standard_normal()
+        w = lfilter([1.0], [1.0, -model.coefficients[0]], e)
+    else:
+        model, w = white(sigma), sigma * rng.standard_normal(n)
+    truth = dict(mode=DampedSinusoid(1.0, phase, s, wd), t=tt, noise=model,
+                 lc=DampedSinusoid(lc, 1.0, 0.0, wn) if lc else None, drift=drift)
+    return x + w, truth
+
+
+def _decay(x, events=()):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # nothing may escape identify as a Python warning
+        return identify({"x_p": ArrayChannel("x_p", "mm", FS, x)}, list(events))["channels"]["x_p"]
+
+
+def test_first_swing_belongs_to_the_decay(rng):
+    """The release is found to a few samples, with and without the pluck event."""
+    for k in range(4):
+        x, _ = _pluck(rng, 0.21, 5.6, 40)
+        ch = _decay(x, [Event(0.3, "pluck", {})] if k % 2 else [])
+        release = ch["segments"][0]["decay"]["release"]["time_s"]
+        assert abs(release - 0.3) <= 0.004  # 4 samples of 178 per period
+
+
+def test_ar1_noise_is_modelled_and_its_intervals_cover(rng):
+    """AR(1) noise with a 50 Hz corner under a 24 Hz decay (where the colour survives the block
+    averaging): the noise model is AR, and the 95 % intervals cover the truth in 6 or more of
+    8 trials (binomial: probability 0.994 at 95 % coverage; a white-noise error, half as
+    wide, covers about 68 %: 6 or more with probability 0.35). Its RMSE is not asserted here:
+    it is 1.9 x the coloured-noise bound there (docs/identify.md, the misses)."""
+    cover = 0
+    for _ in range(8):
+        x, tr = _pluck(rng, 0.05, 24.0, 40, noise="ar1", duration=2.0)
+        d = _decay(x)["decay"]
+        assert d["noise"]["model"].startswith("AR(")
+        cover += abs(d["zeta"] - 0.05) <= 1.96 * d["zeta_stderr"]
+    assert cover >= 6
+
+
+def test_drift_is_found_and_reported(rng):
+    x, _ = _pluck(rng, 0.05, 5.6, 40, drift=0.05, duration=4.0)
+    d = _decay(x)["decay"]
+    assert d["baseline"]["order"] >= 1
+    assert d["baseline"]["change"] == pytest.approx(0.05, abs=0.01)
+    assert abs(d["zeta"] - 0.05) < 4 * d["zeta_stderr"]
+
+
+@pytest.mark.xfail(strict=True, reason="issue 10 miss: at zeta 0.21 the limit cycle is often taken as a second "
+                                      "damped mode (docs/identify.md, the misses)")
+def test_decay_into_a_limit_cycle(rng):
+    """A decay that settles into a 10 % limit cycle: a decay row with the true damping, a
+    limit_cycle row with the cycle's amplitude and frequency, regime decay_to_limit_cycle."""
+    x, _ = _pluck(rng, 0.21, 5.6, 40, lc=0.1, phase=0.0)
+    ch = _decay(x)
+    assert ch["regime"] == "decay_to_limit_cycle"
+    assert [r["regime"] for r in ch["segments"]] == ["decay", "limit_cycle"]
+    d = ch["decay"]
+    assert abs(d["zeta"] - 0.21) < 4 * d["zeta_stderr"]
+    lc = ch["segments"][1]
+    assert lc["amplitude"] == pytest.approx(0.1, abs=4 * lc["amplitude_stderr"])
+    assert lc["frequency_hz"] == pytest.approx(5.6, abs=4 * lc["frequency_stderr_hz"])
+    assert ch["oscillation"]["regime"] == "limit_cycle"
+
+
+def test_two_periods_identify(rng):
+    """A 2 s record of a 1.59 Hz decay (3.2 periods; the issue's 'too short' failure)."""
+    x, _ = _pluck(rng, 0.05, 1.59, 40, hold=0.2, duration=1.8)
+    d = _decay(x)["decay"]
+    assert abs(d["zeta"] - 0.05) < 4 * d["zeta_stderr"]
+    assert abs(d["fn_hz"] - 1.59) < 4 * d["fn_stderr_hz"]
+
+
+def test_short_nan_holes_are_bridged_and_change_nothing_much(rng):
+    x, _ = _pluck(rng, 0.05, 5.6, 40)
+    clean = _decay(x)["decay"]
+    holey = x.copy()
+    for i in (700, 1400, 2100):
+        holey[i:i + 3] = np.nan
+    ch = _decay(holey)
+    d = ch["decay"]
+    assert ch["bridged_holes"] == 3 and any("bridged" in w for w in ch["warnings"])
+    assert abs(d["zeta"] - clean["zeta"]) < 0.3 * clean["zeta_stderr"]
+    assert abs(d["fn_hz"] - clean["fn_hz"]) < 0.3 * clean["fn_stderr_hz"]
+
+
+def test_whitening_is_exact_for_ar1():
+    """The innovations of a stationary AR(1) series are white with the innovation variance,
+    the first sample included (Prais-Winsten)."""
+    rng = np.random.default_rng(1)
+    model = ar1_with_corner(1.0, 50.0, FS)
+    phi = model.coefficients[0]
+    e = model.innovation_std * rng.standard_normal((4000, 50))
+    e[0] = rng.standard_normal(50)
+    w = lfilter([1.0], [1.0, -phi], e, axis=0)
+    out = whiten(w, model)
+    assert np.std(out[0]) == pytest.approx(model.innovation_std, rel=0.25)
+    assert np.std(out) == pytest.approx(model.innovation_std, rel=0.02)
+    fitted = fit_ar(w[:, 0])
+    assert fitted.order >= 1 and fitted.coefficients[0] == pytest.approx(phi, abs=0.05)

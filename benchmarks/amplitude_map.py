@@ -3,8 +3,8 @@
 Run as ``python benchmarks/amplitude_map.py [--n 40] [--subset 20] [--seed 0]``.
 
 The vectorised map integrates all n x n grid points of eq. 3.11 in a single solve_ivp call
-(:func:`fpse_lab.model.gas_spring.amplitude_map`).  The point-by-point reference solves a
-random subset of the grid points one at a time with :func:`~fpse_lab.model.gas_spring.
+(:func:`fpse_lab.analysis.limit_cycle.amplitude_map`).  The point-by-point reference solves a
+random subset of the grid points one at a time with :func:`~fpse_lab.analysis.limit_cycle.
 limit_cycle` (same solver, tolerances, transient and measurement window), its time is
 extrapolated to the full grid, and the amplitudes of the two are compared on the subset.
 
@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 
+from fpse_lab.analysis import limit_cycle as lc
 from fpse_lab.model import gas_spring as gs
 
 FIG_3_12 = dict(fl=-0.02, fc=0.05, eps=(1.0, 1.0, 1.0))
@@ -38,7 +39,7 @@ def main(argv=None) -> int:
     common = dict(t_end=args.t_end, window=args.window, **FIG_3_12)
 
     t0, c0 = time.perf_counter(), time.process_time()
-    amap = gs.amplitude_map(kp, kc, **common)
+    amap = lc.amplitude_map(kp, kc, **common)
     t_vec, c_vec = time.perf_counter() - t0, time.process_time() - c0
 
     # a random subset, so the extrapolation sees limit cycles and decaying points in the
@@ -49,7 +50,7 @@ def main(argv=None) -> int:
     loop = {}
     for k in flat:
         i, j = divmod(int(k), args.n)
-        loop[i, j] = gs.limit_cycle(kp=kp[i], kc=kc[j], **common)
+        loop[i, j] = lc.limit_cycle(kp=kp[i], kc=kc[j], **common)
     t_loop, c_loop = time.perf_counter() - t0, time.process_time() - c0
     n_sub = len(loop)
     n_sub_stable = sum(bool(amap.origin_stable[i, j]) for i, j in loop)

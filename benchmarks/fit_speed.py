@@ -38,7 +38,7 @@ def case(name: str, changes: dict, seed: int) -> None:
     t0 = time.perf_counter()
     fn, zeta = fit.damped_sinusoid(t, x)
     x0, v0, off = fit.sinusoid_state(t, x, fn, zeta)
-    params = fit.parameters(p, 1.0, 1.0)
+    params = fit.parameters(p)
     start = fit.start_values(p, free, params, fn, zeta)
     fr = fit.fit_decays(p, [fit.Decay(t, x, name, x0, v0, off)], free, params, start)
     wall = time.perf_counter() - t0

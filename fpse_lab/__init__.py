@@ -19,10 +19,20 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 #: public name -> module that defines it (filled in as the application layer grows)
 _PUBLIC: dict[str, str] = {
     "UserError": "fpse_lab.errors",
+    "stability": "fpse_lab.app.stability",
+    "Sweep": "fpse_lab.app.stability",
+    "StabilityResult": "fpse_lab.app.stability",
+    "fit_engine": "fpse_lab.app.fit",
+    "EngineFit": "fpse_lab.app.fit",
 }
 
 if TYPE_CHECKING:  # the static view of the lazy names, for type checkers and IDEs
     from fpse_lab.errors import UserError
+    from fpse_lab.app.stability import stability
+    from fpse_lab.app.stability import Sweep
+    from fpse_lab.app.stability import StabilityResult
+    from fpse_lab.app.fit import fit_engine
+    from fpse_lab.app.fit import EngineFit
 
 __all__ = ["__version__", "plots", *_PUBLIC]
 

@@ -18,6 +18,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from .errors import UserError
+from .parameters import FIT_PARAMETERS
 
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
@@ -252,8 +253,7 @@ class WaitStep(Strict):
 ProfileStep = Annotated[RampStep | SoakStep | PluckStep | WaitStep, Field(discriminator="step")]
 
 
-FitParameter = Literal["linear_damping", "cubic_damping", "head_loss", "piston_magnet_strength",
-                       "displacer_magnet_strength", "gas_stiffness_factor", "extra_stiffness"]
+FitParameter = Literal[FIT_PARAMETERS]  # type: ignore[valid-type]  # the registry's fit names (fpse_lab.parameters)
 
 
 class Fit(Strict):

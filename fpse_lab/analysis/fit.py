@@ -1,11 +1,12 @@
-"""Fit the magnetic-spring engine model to free decays, in the time domain.
+"""Fit the magnetic-spring engine model to free decays, in the time domain (pure: arrays in,
+frozen dataclasses out).
 
 The model is ``engine.simulate`` (thesis eq. 4.2-4.3) started at the fit window's first sample
 with the state (x_d, v_d, x_p, v_p) = (0, 0, x_p0, v_p0): the finger of a pluck holds the power
 piston still, so nothing has moved the displacer at the release (its only drive from the piston
-is the cooler flow). The measured displacement is x_p + offset (the probe's zero). Fitted:
-the setup's ``fit.free`` engine parameters (:data:`PARAMETERS`) and, per decay, x_p0, v_p0 and
-the offset.
+is the cooler flow). The measured displacement is x_p + offset (the probe's zero). Fitted: the
+free engine parameters (names of the registry ``fpse_lab.parameters`` with ``fit=True``) and,
+per decay, x_p0, v_p0 and the offset.
 
 Method: ``scipy.optimize.least_squares`` (trust-region reflective, bounds keep damping and
 stiffness factors physical) on parameters scaled to O(1) -- each divided by its start value or,
@@ -15,11 +16,17 @@ Jacobian whose columns are simulated on the nominal run's own step sequence
 estimate: the stiffness parameter that is free (gas-stiffness factor, extra stiffness or magnet
 strength) is set so that the model's piston mode has the measured natural frequency, then the
 load damping so that it has the measured damping ratio; x_p0, v_p0 and the offset come from a
-linear least-squares fit of that damped sinusoid to the window.
+linear least-squares fit of that damped sinusoid to the window (``analysis.decay``).
 
-Uncertainty: cov = s^2 (J^T J)^-1 with s^2 = RSS / (n - k) (Gauss-Newton linearisation, white
-noise); the correlation matrix follows. Parameters the data cannot separate are reported as
-such and not as numbers:
+Signal measurement is analysis's: the noise level is ``spectrum.noise_std``, the frequency of a
+window ``spectrum.spectral_peak``, the fit's own decay estimate ``decay.fit_damped_sinusoids``.
+
+Uncertainty and identifiability: cov = s^2 (J^T J)^-1 with s^2 = RSS / (n - k) (Gauss-Newton
+linearisation, white noise), from the SVD of the column-scaled Jacobian; the correlation
+matrix follows. For each engine parameter the fit reports its relative standard error and its
+variance inflation (the diagonal of (J_s^T J_s)^-1 with unit columns: how many times its variance
+exceeds what it would be if the other parameters were known). Parameters the data cannot
+separate are reported as such and not as numbers:
 
 - a pair with |corr| > 0.98 (for example a magnet strength and the gas-stiffness factor: the
   decay sees only the piston's total stiffness, which is then reported instead, with its
@@ -27,9 +34,12 @@ such and not as numbers:
 - a direction of J^T J with a relative singular value below 1e-6 (a parameter the decay carries
   no information on).
 
-A separable parameter whose standard error exceeds half its value (the displacer's magnet
-strength, seen by the piston only through the weak gas coupling; often the head loss) keeps
-its number and stderr and is flagged ``poorly_determined``.
+A separable parameter whose standard error exceeds a fifth of its size is flagged
+``poorly_determined``; its size is max(|value|, the size at which it matters to the decay: a
+damping ratio of 0.01 at 1 Hz for f_l, f_c A^2 comparable with f_l for the cubic damping, ...), so a
+parameter fitted near zero is judged by how tightly the decay bounds it. A small-amplitude decay of a linear oscillator carries two numbers
+(natural frequency and damping ratio); only the amplitude dependence of the decay can separate
+more than one stiffness and one damping parameter (cubic damping, head loss).
 
 A magnet strength is the factor on M^2 R^4 (eq. 4.38): M and R are never separable, the fit
 identifies only that product. The displacer is fixed at rest at the start: its state is not
@@ -40,26 +50,30 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Callable, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 from scipy.optimize import brentq, least_squares
 
-from ..errors import UserError
-from ..model import engine, integrate, stability
+from ..model import engine, integrate, linear
 from ..model.engine import EngineParams
+from ..parameters import PARAMETERS
+from .decay import fit_damped_sinusoids, linear_amplitudes
+from .modal import NotIdentifiable
+from .spectrum import noise_std, spectral_peak
 
 RTOL = 1e-8  # integration tolerances of the fit: far below any probe's noise (um)
 ATOL = (1e-11, 1e-9, 1e-11, 1e-9)
 CORRELATED = 0.98
 SINGULAR = 1e-6  # relative singular value of the scaled Jacobian below which a direction is unidentified
-MAX_WINDOW_S = 10.0
-POORLY = 0.5  # relative standard error above which a (separable) parameter is flagged poorly determined
+POORLY = 0.2  # relative standard error above which a (separable) parameter is flagged poorly determined
+STIFFNESS = ("gas_stiffness_factor", "extra_stiffness", "piston_magnet_strength")
+DAMPING = ("linear_damping", "cubic_damping", "head_loss")
 
 
 @dataclass(frozen=True)
 class Parameter:
-    """How a fit parameter maps onto EngineParams."""
+    """How a fit parameter (a registry entry with ``fit=True``) maps onto EngineParams."""
 
     name: str
     unit: str
@@ -69,45 +83,35 @@ class Parameter:
     description: str
 
 
-def _strength(which: str):
-    def get(p: EngineParams, base: dict) -> float:
-        return getattr(p, f"c_mag_{which}") / base[which]
+def parameters(base: EngineParams, factors: Mapping[str, float] | None = None) -> dict[str, Parameter]:
+    """The fit parameters of the registry for an engine.
 
-    return get
+    ``factors`` gives the setup's value of each ``mapping="factor"`` parameter (a magnet's
+    ``strength_factor``, default 1): the fitted value is relative to the same constant, so a
+    fitted 1.0 means the setup's B0 and R as they are.
+    """
+    factors = dict(factors or {})
+    out = {}
+    for name, reg in PARAMETERS.items():
+        if not reg.fit:
+            continue
+        unit = getattr(base, reg.field) / factors.get(name, 1.0) if reg.mapping == "factor" else 1.0
 
+        def get(p, f=reg.field, u=unit):
+            return getattr(p, f) / u
 
-def parameters(base: EngineParams, strength_d: float, strength_p: float) -> dict[str, Parameter]:
-    """The fit parameters of ``fit.free`` for a setup (``strength_*``: its magnets' strength factors)."""
-    unit_d = base.c_mag_d / strength_d  # c_mag at strength factor 1
-    unit_p = base.c_mag_p / strength_p
-    return {
-        "linear_damping": Parameter("linear_damping", "N s/m", lambda p: p.f_l, lambda p, v: replace(p, f_l=v), 0.0,
-                                    "load f_l (engine.load.linear_damping_n_s_per_m)"),
-        "cubic_damping": Parameter("cubic_damping", "N s/m^3", lambda p: p.f_c, lambda p, v: replace(p, f_c=v), 0.0,
-                                   "load f_c x_p^2 (engine.load.cubic_damping_n_s_per_m3)"),
-        "head_loss": Parameter("head_loss", "1", lambda p: p.k_h, lambda p, v: replace(p, k_h=v), 0.0,
-                               "cooler head loss k_h (engine.cooler.head_loss)"),
-        "piston_magnet_strength": Parameter(
-            "piston_magnet_strength", "1", lambda p: p.c_mag_p / unit_p, lambda p, v: replace(p, c_mag_p=unit_p * v), 1e-6,
-            "factor on the piston magnets' M^2 R^4 (engine.piston.magnet.strength_factor)"),
-        "displacer_magnet_strength": Parameter(
-            "displacer_magnet_strength", "1", lambda p: p.c_mag_d / unit_d, lambda p, v: replace(p, c_mag_d=unit_d * v),
-            1e-6, "factor on the displacer magnets' M^2 R^4 (engine.displacer.magnet.strength_factor)"),
-        "gas_stiffness_factor": Parameter("gas_stiffness_factor", "1", lambda p: p.phi, lambda p, v: replace(p, phi=v), 0.0,
-                                          "share of the Schmidt pressure force on the piston (engine.effective)"),
-        "extra_stiffness": Parameter("extra_stiffness", "N/m", lambda p: p.k_x, lambda p, v: replace(p, k_x=v), -math.inf,
-                                     "linear spring on the piston (engine.effective.extra_stiffness_n_per_m)"),
-    }
+        def set_(p, v, f=reg.field, u=unit):
+            return replace(p, **{f: u * v})
 
-
-STIFFNESS = ("gas_stiffness_factor", "extra_stiffness", "piston_magnet_strength")
+        out[name] = Parameter(name, reg.unit, get, set_, reg.lower, f"{reg.description} ({reg.setup_key})")
+    return out
 
 
 # --- the model -------------------------------------------------------------------------------
 
-@dataclass
+@dataclass(frozen=True)
 class Decay:
-    """One decay window: times from its first sample (s), displacement samples (m)."""
+    """One decay window: times from its first sample (s), displacement samples (m), start state."""
 
     t: np.ndarray
     x: np.ndarray
@@ -123,17 +127,9 @@ def simulate_piston(p: EngineParams, t: np.ndarray, x_p0: float, v_p0: float, st
     return integrate.dop853(fun, t, (0.0, 0.0, x_p0, v_p0), RTOL, ATOL, vfun=engine.make_vector_rhs(p), steps=steps)
 
 
-def piston_mode(p: EngineParams) -> stability.Mode | None:
-    ms = [m for m in stability.modes(p) if m.name == "piston"]
-    return ms[0] if ms else None
-
-
-def _mode_dict(p: EngineParams) -> dict | None:
-    m = piston_mode(p)
-    if m is None:
-        return None
-    return {"fn_hz": m.natural_frequency_hz, "zeta": m.damping_ratio, "fd_hz": m.damped_frequency_hz,
-            "oscillatory": m.oscillatory}
+def piston_mode(p: EngineParams) -> linear.Mode | None:
+    """The linearised engine's piston mode."""
+    return next((m for m in linear.modes(p) if m.name == "piston"), None)
 
 
 # --- start values ----------------------------------------------------------------------------
@@ -170,33 +166,39 @@ def start_values(p: EngineParams, free: Sequence[str], params: dict[str, Paramet
     return p
 
 
-def sinusoid_state(t: np.ndarray, x: np.ndarray, fn_hz: float, zeta: float) -> tuple[float, float, float]:
-    """(x0, v0, offset) of x = c + e^(-sigma t)(a cos w t + b sin w t) fitted by linear least squares."""
+def _rates(fn_hz: float, zeta: float) -> tuple[float, float]:
+    """(sigma, omega_d) of a mode with natural frequency ``fn_hz`` and damping ratio ``zeta``."""
     wn = 2 * math.pi * fn_hz
     zeta = min(max(zeta, -0.99), 0.99)
-    sigma, wd = zeta * wn, wn * math.sqrt(1 - zeta * zeta)
-    e = np.exp(-sigma * t)
-    a = np.column_stack([np.ones_like(t), e * np.cos(wd * t), e * np.sin(wd * t)])
+    return zeta * wn, wn * math.sqrt(1 - zeta * zeta)
+
+
+def sinusoid_state(t: np.ndarray, x: np.ndarray, fn_hz: float, zeta: float) -> tuple[float, float, float]:
+    """(x0, v0, offset) of x = c + e^(-sigma t)(a cos w t + b sin w t) for a known mode, by linear least squares."""
+    sigma, wd = _rates(fn_hz, zeta)
     good = np.isfinite(x)
-    (c, ca, cb), *_ = np.linalg.lstsq(a[good], x[good], rcond=None)
-    return float(ca), float(-sigma * ca + wd * cb), float(c)
+    c, a, b, _, _ = linear_amplitudes(t[good], x[good], [(sigma, wd)])
+    return float(a), float(-sigma * a + wd * b), float(c)
 
 
-def noise_level(x: np.ndarray) -> float:
-    """White-noise std from the second differences (robust: median absolute value)."""
-    d2 = np.diff(x[np.isfinite(x)], 2)
-    return float(np.median(np.abs(d2)) / 0.6745 / math.sqrt(6.0)) if d2.size else 0.0
+def window_noise(x: np.ndarray, fs: float) -> float:
+    """White-noise std of a window (``spectrum.noise_std`` on its finite samples; 0 if too short)."""
+    x = x[np.isfinite(x)]
+    try:
+        return noise_std(x, 0.0, fs)
+    except NotIdentifiable:
+        return 0.0
 
 
 def peak_frequency(x: np.ndarray, fs: float, min_hz: float = 0.3) -> float:
-    """Frequency (Hz) of the largest spectral peak of ``x`` (Hann window, zero-padded 8x)."""
+    """Frequency (Hz) of the strongest spectral line of ``x`` above ``min_hz`` (``spectrum.spectral_peak``)."""
     x = x[np.isfinite(x)]
     if x.size < 16:
         return math.nan
-    spec = np.abs(np.fft.rfft((x - x.mean()) * np.hanning(x.size), 8 * x.size))
-    f = np.fft.rfftfreq(8 * x.size, 1.0 / fs)
-    spec[f < max(min_hz, 2.0 * fs / x.size)] = 0.0
-    return float(f[np.argmax(spec)])
+    try:
+        return spectral_peak(x, fs, 0.0, min_hz=max(min_hz, 2.0 * fs / x.size)).freq_hz
+    except NotIdentifiable:
+        return math.nan
 
 
 def window_end(x: np.ndarray, fs: float, noise: float, settle_s: float = 1.0, period_s: float | None = None) -> int:
@@ -222,42 +224,34 @@ def window_end(x: np.ndarray, fs: float, noise: float, settle_s: float = 1.0, pe
 
 
 def damped_sinusoid(t: np.ndarray, x: np.ndarray) -> tuple[float, float]:
-    """(fn_hz, zeta) of the dominant damped mode: FFT peak, then a 5-parameter least squares."""
+    """(fn_hz, zeta) of the dominant damped mode: spectral peak, then ``decay.fit_damped_sinusoids``
+    from three damping ratios (0.02, 0.1, 0.3), the best fit kept. NaN, NaN if none converges."""
     good = np.isfinite(x)
     t, x = t[good], x[good]
     if x.size < 16:
         return math.nan, math.nan
-    fs = 1.0 / float(np.median(np.diff(t)))
-    f0 = peak_frequency(x, fs)
+    f0 = peak_frequency(x, 1.0 / float(np.median(np.diff(t))))
+    if not math.isfinite(f0):
+        return math.nan, math.nan
     best = None
     for z0 in (0.02, 0.1, 0.3):
-        w0 = 2 * math.pi * f0
-        x0, v0, c0 = sinusoid_state(t - t[0], x, f0, z0)
-        s0, wd0 = z0 * w0, w0 * math.sqrt(1 - z0 * z0)
-        p0 = [c0, x0, (v0 + s0 * x0) / wd0, s0, wd0]
-
-        def res(q):
-            c, a, b, sg, wd = q
-            tt = t - t[0]
-            return c + np.exp(-sg * tt) * (a * np.cos(wd * tt) + b * np.sin(wd * tt)) - x
-
         try:
-            r = least_squares(res, p0, method="lm", max_nfev=400)
-        except (ValueError, FloatingPointError):
+            fit = fit_damped_sinusoids(t - t[0], x, [_rates(f0, z0)])
+        except (NotIdentifiable, np.linalg.LinAlgError, ValueError, FloatingPointError):
             continue
-        if best is None or r.cost < best.cost:
-            best = r
+        if best is None or fit.residual_std < best.residual_std:
+            best = fit
     if best is None:
         return math.nan, math.nan
-    sg, wd = best.x[3], abs(best.x[4])
-    wn = math.hypot(sg, wd)
-    return wn / (2 * math.pi), sg / wn
+    return best.modes[0].fn_hz, best.modes[0].zeta
 
 
 # --- the fit ---------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
 class FitResult:
+    """A fit of the engine to one or more decays (engine parameters shared, a state per decay)."""
+
     names: list[str]  # fitted engine parameters, then x_p0[i], v_p0[i], offset[i] per decay
     values: np.ndarray
     stderr: np.ndarray
@@ -274,8 +268,17 @@ class FitResult:
     message: str
     not_separable: dict[str, str]  # name -> reason
     combinations: list[dict]
-    singular_values: np.ndarray
+    singular_values: np.ndarray  # relative singular values of the scaled Jacobian (all fitted quantities)
     per_decay: list[dict]
+    variance_inflation: np.ndarray  # per fitted quantity: (J_s^T J_s)^-1 diagonal, unit columns (1 = independent)
+    engine_singular_values: np.ndarray  # relative singular values of the engine parameters' columns alone
+    model: tuple[np.ndarray, ...]  # the fitted displacement (x_p + offset) at each decay's times
+    scales: np.ndarray  # per fitted quantity, the size at which it matters to these decays (the fit's scaling)
+
+    def relative_stderr(self, i: int) -> float:
+        """stderr of quantity ``i`` relative to max(|value|, the size at which it matters): a parameter
+        fitted near 0 (a cubic damping) is judged by how well it is bounded, not by its ratio to 0."""
+        return float(self.stderr[i] / max(abs(self.values[i]), self.scales[i]))
 
 
 class _Model:
@@ -371,7 +374,7 @@ def fit_decays(base: EngineParams, decays: list[Decay], free: Sequence[str], par
     free = list(free)
     unknown = [n for n in free if n not in params]
     if unknown:
-        raise UserError(f"fit.free: unknown parameter(s) {', '.join(unknown)} (one of {', '.join(params)})")
+        raise ValueError(f"unknown fit parameter(s) {', '.join(unknown)} (one of {', '.join(params)})")
     start = base if start is None else start
     amplitude = max(float(np.nanmax(np.abs(d.x - np.nanmedian(d.x)))) for d in decays)
     phys0 = np.array([params[n].get(start) for n in free], dtype=float)
@@ -441,7 +444,7 @@ def fit_decays(base: EngineParams, decays: list[Decay], free: Sequence[str], par
         combos.append(_combination("piston_total_stiffness_n_per_m", "the piston's total linear stiffness "
                                    "k_mag + phi A_p P_m a + k_x: what the decay's frequency measures",
                                    lambda p: float(engine.linear_stiffness(p)[1, 1]), model, values, cov))
-    damp = [n for n in free if n in ("linear_damping", "cubic_damping", "head_loss")]
+    damp = [n for n in free if n in DAMPING]
     if any(n in not_sep for n in damp):
         a2 = 0.5 * amplitude**2
         combos.append(_combination("piston_effective_damping_n_s_per_m", "f_l + f_c A^2/4 at the start amplitude A "
@@ -460,9 +463,20 @@ def fit_decays(base: EngineParams, decays: list[Decay], free: Sequence[str], par
         per.append({"label": d.label, "n_samples": int(g.sum()), "duration_s": float(d.t[-1] - d.t[0]),
                     "residual_rms": float(np.sqrt(np.mean(rj[g] ** 2))),
                     "r2": float(1 - np.sum(rj[g] ** 2) / np.sum((xj[g] - xj[g].mean()) ** 2))})
+    vif = np.diag(inv)
+    k_eng = len(free)
+    if k_eng:
+        sv_e = np.linalg.svd(js[:, :k_eng], compute_uv=False)
+        rel_e = sv_e / sv_e[0] if sv_e[0] > 0 else np.zeros_like(sv_e)
+    else:
+        rel_e = np.zeros(0)
+    try:
+        curves = tuple(m for _, m in model.nominal(x))
+    except RuntimeError:  # integrate.IntegrationError: the fitted engine cannot be simulated
+        curves = tuple(np.full(d.x.size, np.nan) for d in decays)
     return FitResult(names, values, se, corr, x0 * scales, p_fit, 1 - rss / tss if tss > 0 else math.nan,
                      math.sqrt(rss / n), math.sqrt(s2), n, model.nfev, int(sol.njev or 0), bool(sol.success),
-                     str(sol.message), not_sep, combos, rel, per)
+                     str(sol.message), not_sep, combos, rel, per, vif, rel_e, curves, scales)
 
 
 def _combination(name: str, description: str, fn: Callable[[EngineParams], float], model: _Model, values: np.ndarray,
@@ -478,180 +492,3 @@ def _combination(name: str, description: str, fn: Callable[[EngineParams], float
         grad[i] = (fn(model.engine(vp[:k])) - v0) / h
     var = float(grad @ cov @ grad)
     return {"name": name, "description": description, "value": v0, "stderr": math.sqrt(var) if var >= 0 else None}
-
-
-# --- from a run --------------------------------------------------------------------------------
-
-def _setup_of(source, setup_path):
-    from ..setupfile import load_setup, parse_setup
-    if setup_path is not None:
-        return load_setup(setup_path)[0], str(setup_path)
-    text = getattr(source, "setup_text", None)
-    if not text:
-        raise UserError(f"{getattr(source, 'path', 'input')}: --fit needs a setup: this input stores none "
-                        f"(give --setup FILE)")
-    where = f"{getattr(source, 'path', 'run')}:/setup"
-    return parse_setup(text, where), where
-
-
-def _decay_windows(source, result: dict, max_window_s: float) -> dict[str, list[tuple[Decay, dict]]]:
-    """Each free decay of ``result`` as a ``Decay``: from its release to where it sinks into the noise."""
-    out: dict[str, list[tuple[Decay, dict]]] = {}
-    plucks = [float(e.time_s) for e in getattr(source, "events", []) or [] if getattr(e, "kind", "") == "pluck"]
-    for name, ch_res in (result.get("channels") or {}).items():
-        ch = source.channels.get(name) if hasattr(source.channels, "get") else source.channels[name]
-        if ch is None:
-            continue
-        fs = float(ch.sample_rate_hz)
-        t0 = float(getattr(ch, "t0_s", 0.0))
-        for row in ch_res.get("segments", []):
-            dec = row.get("decay")
-            if row.get("regime") != "decay" or not dec:
-                continue
-            seg_start = int(row.get("start_index", round((row["start_s"] - t0) * fs)))
-            seg_stop = int(row.get("stop_index", round((row["stop_s"] - t0) * fs)))
-            starts = [seg_start]
-            if dec.get("start_s") is not None:  # identify's release
-                starts.append(int(math.ceil((dec["start_s"] - t0) * fs - 1e-9)))
-            i0 = max(starts)
-            # A pluck released within half a second of that start is where the decay really starts:
-            # the finger held the piston (and nothing had moved the displacer) until then.
-            near = [int(math.ceil((tp - t0) * fs - 1e-9)) for tp in plucks if abs((tp - t0) * fs - i0) < 0.5 * fs]
-            if near:
-                i0 = max(0, min(near, key=lambda i: abs(i - i0)))
-            i1 = min(seg_stop, i0 + int(max_window_s * fs), len(ch))
-            if i1 - i0 < 16:
-                continue
-            x = np.asarray(ch.read(i0, i1), dtype=float)
-            noise = noise_level(x)
-            x = x[:window_end(x, fs, noise)]
-            if x.size < 16:
-                continue
-            t = np.arange(x.size) / fs
-            fn_own, zeta_own = damped_sinusoid(t, x)
-            fn, zeta, source_of = dec.get("fn_hz"), dec.get("zeta"), "identify's decay estimate"
-            ok = (fn is not None and zeta is not None and math.isfinite(fn_own) and abs(fn / fn_own - 1) < 0.2
-                  and abs(zeta - zeta_own) < 0.3 * abs(zeta_own) + 0.02)
-            if not ok and math.isfinite(fn_own):
-                fn, zeta = fn_own, zeta_own
-                source_of = "own damped-sinusoid fit (identify's estimate disagreed)" if dec.get("fn_hz") else \
-                    "own damped-sinusoid fit"
-            label = f"{name} segment {row.get('index')} ({t0 + i0 / fs:.3f} s)"
-            x_p0, v_p0, off = sinusoid_state(t, x, fn, zeta)
-            info = {"measured": {k: dec.get(k) for k in ("zeta", "zeta_stderr", "fn_hz", "fn_stderr_hz")},
-                    "start_estimate": {"fn_hz": fn, "zeta": zeta, "from": source_of},
-                    "own_estimate": {"fn_hz": fn_own, "zeta": zeta_own},
-                    "window_s": [t0 + i0 / fs, t0 + (i0 + x.size) / fs], "noise_std": noise}
-            out.setdefault(name, []).append((Decay(t, x, label, x_p0, v_p0, off), info))
-    return out
-
-
-def _result_dict(fr: FitResult, free: list[str], params: dict[str, Parameter], p_setup: EngineParams,
-                 measured: dict | None) -> dict:
-    out_params = {}
-    for i, n in enumerate(free):
-        par = params[n]
-        entry = {"value": float(fr.values[i]), "stderr": float(fr.stderr[i]), "start": float(fr.start[i]),
-                 "setup_value": float(par.get(p_setup)), "unit": par.unit, "description": par.description,
-                 "separable": n not in fr.not_separable}
-        rel = fr.stderr[i] / abs(fr.values[i]) if fr.values[i] else math.inf
-        entry["poorly_determined"] = bool(rel > POORLY)
-        if n in fr.not_separable:
-            entry["value"] = None
-            entry["stderr"] = None
-            entry["reason"] = fr.not_separable[n]
-        out_params[n] = entry
-    state = {}
-    for i, n in enumerate(fr.names[len(free):], start=len(free)):
-        state[n] = {"value": float(fr.values[i]), "stderr": float(fr.stderr[i])}
-    return {
-        "r2": float(fr.r2),
-        "residual_rms": float(fr.residual_rms),
-        "residual_std": float(fr.residual_std),
-        "n_samples": fr.n_samples,
-        "params": out_params,
-        "state": state,
-        "correlation": {"names": fr.names, "matrix": [[float(v) for v in row] for row in fr.correlation]},
-        "not_separable": [{"parameter": k, "reason": v} for k, v in fr.not_separable.items()],
-        "combinations": fr.combinations,
-        "relative_singular_values": [float(v) for v in fr.singular_values],
-        "model_before": _mode_dict(p_setup),
-        "model_after": _mode_dict(fr.params),
-        "measured": measured,
-        "decays": fr.per_decay,
-        "success": fr.success,
-        "message": fr.message,
-        "simulations": fr.nfev,
-    }
-
-
-def fit_run(source, result: dict, setup_path=None, max_window_s: float = MAX_WINDOW_S) -> dict:
-    """``identify --fit``: fit the engine to every free decay of ``result`` (an ``identify`` result).
-
-    Each decay is fitted alone (``fit["channels"][NAME]["decays"]``); the top-level keys are the
-    joint fit of all decays of the first channel with decays: shared engine parameters, one
-    initial state and offset per decay.
-    """
-    setup, where = _setup_of(source, setup_path)
-    p_setup = engine.engine_params(setup.engine)
-    params = parameters(p_setup, setup.engine.displacer.magnet.strength_factor, setup.engine.piston.magnet.strength_factor)
-    free = list(setup.fit.free)
-    windows = _decay_windows(source, result, max_window_s)
-    if not windows:
-        raise UserError(f"{getattr(source, 'path', 'input')}: --fit: no free decay to fit (identify found none)")
-    channels = {}
-    top = None
-    for name, items in windows.items():
-        fits = []
-        for decay, info in items:
-            est = info["start_estimate"]
-            start = start_values(p_setup, free, params, est["fn_hz"], est["zeta"])
-            fr = fit_decays(p_setup, [decay], free, params, start)
-            d = _result_dict(fr, free, params, p_setup, info["measured"])
-            d.update(label=decay.label, window_s=info["window_s"], noise_std=info["noise_std"],
-                     start_estimate=est, own_estimate=info["own_estimate"])
-            fits.append((d, fr))
-        entry = {"decays": [d for d, _ in fits]}
-        if len(items) > 1:  # joint fit, started from the best single fit
-            best = max(fits, key=lambda df: df[1].r2)[1]
-            decs = [Decay(it[0].t, it[0].x, it[0].label, *(f[1].values[len(free) + k] for k in range(3)))
-                    for it, f in zip(items, fits)]
-            fr = fit_decays(p_setup, decs, free, params, best.params)
-            meas = [it[1]["measured"] for it in items]
-            measured = {k: float(np.mean([m[k] for m in meas])) if all(m.get(k) is not None for m in meas) else None
-                        for k in ("zeta", "fn_hz")}
-            entry["joint"] = _result_dict(fr, free, params, p_setup, measured)
-        else:
-            entry["joint"] = fits[0][0]
-        channels[name] = entry
-        if top is None:
-            top = entry["joint"]
-    out = dict(top)
-    out.update({"setup": where, "free": free, "channels": channels,
-                "model": "engine.simulate (eq. 4.2-4.3) from (0, 0, x_p0, v_p0), plus a probe offset"})
-    return stability.json_safe(out)
-
-
-def _g(v, spec: str = ".4g") -> str:
-    return "n/a" if v is None else format(v, spec)
-
-
-def format_text(fit: dict) -> str:
-    """A short text of a ``fit_run`` result."""
-    lines = [f"fit of the engine model (setup {fit['setup']}): R^2 = {_g(fit['r2'], '.5f')}, "
-             f"residual rms {_g(fit['residual_rms'], '.3g')} m"]
-    for n, e in fit["params"].items():
-        if e["value"] is None:
-            lines.append(f"  {n:26s} not separable: {e.get('reason', '')}")
-        else:
-            flag = "  (poorly determined)" if e.get("poorly_determined") else ""
-            lines.append(f"  {n:26s} {_g(e['value'], '.6g')} +- {_g(e['stderr'], '.2g')} {e['unit']}  "
-                         f"(start {_g(e['start'])}, setup {_g(e['setup_value'])}){flag}")
-    for c in fit.get("combinations", []):
-        if c.get("value") is not None:
-            lines.append(f"  {c['name']:26s} {_g(c['value'], '.6g')} +- {_g(c.get('stderr'), '.2g')}  ({c['description']})")
-    b, a, m = fit.get("model_before"), fit.get("model_after"), fit.get("measured") or {}
-    if b and a:
-        lines.append(f"  piston mode: setup {_g(b['fn_hz'])} Hz / zeta {_g(b['zeta'])}; fitted {_g(a['fn_hz'])} Hz / "
-                     f"zeta {_g(a['zeta'])}; measured {_g(m.get('fn_hz'))} Hz / zeta {_g(m.get('zeta'))}")
-    return "\n".join(lines)

@@ -25,12 +25,17 @@ def cmd_identify(args) -> int:
 
     with open_source(args.input) as source:
         result = identify(source.channels, source.events, source=str(args.input))
-        if args.fit:
-            from ..analysis.fit import fit_run
-            result["fit"] = fit_run(source, result, setup_path=args.setup)
+        if args.fit:  # --fit: the engine model fitted to every decay (fl.fit_engine)
+            from ..app.fit import fit_engine
+            fitted = fit_engine(source, _DecaysOf(result), setup=args.setup)
+            result["fit"] = fitted.to_dict()
         if args.plot is not None:
             from ..analysis.report import plot_report
             plot_report(result, source.channels, args.plot)
+            if args.fit:
+                from ..app.figures import save_figure
+                from ..plots.fit import fit_figure
+                fit_plot = save_figure(fit_figure(fitted), args.plot.with_name(f"{args.plot.stem}-fit{args.plot.suffix}"))
     if source.is_run and not args.no_store:
         from ..runs.reader import write_analysis
         write_analysis(args.input, result, __version__)
@@ -38,7 +43,25 @@ def cmd_identify(args) -> int:
         print_json(result)
     else:
         print(format_text(result))
-        if "fit" in result:
-            from ..analysis.fit import format_text as format_fit
-            print(format_fit(result["fit"]))
+        if args.fit:
+            print(fitted.text())
+            if args.plot is not None:
+                print(f"fit plot: {fit_plot}")
     return 0
+
+
+class _DecaysOf:
+    """identify's result dict seen as the result object ``fl.fit_engine`` reads (channels[NAME].units,
+    .decays[i].t_start_s, .t_end_s, .fn_hz, .zeta). Until fl.identify's result objects land, then
+    remove: pass the result object itself."""
+
+    def __init__(self, result: dict):
+        from types import SimpleNamespace
+        self.channels = {}
+        for name, ch in (result.get("channels") or {}).items():
+            decays = [SimpleNamespace(t_start_s=row["decay"].get("start_s", row["start_s"]), t_end_s=row["stop_s"],
+                                      fn_hz=row["decay"].get("fn_hz"), zeta=row["decay"].get("zeta"),
+                                      zeta_stderr=row["decay"].get("zeta_stderr"),
+                                      fn_stderr_hz=row["decay"].get("fn_stderr_hz"))
+                      for row in ch.get("segments", []) if row.get("regime") == "decay" and row.get("decay")]
+            self.channels[name] = SimpleNamespace(units=ch.get("units", ""), decays=decays)

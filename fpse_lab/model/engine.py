@@ -16,26 +16,35 @@ and these choices where the thesis contradicts itself (NOTES.md):
 - F uses deviations from mid-stroke (eq. 2.24), not absolute gaps (Exp1);
 - dP has eq. 2.43's sign; viscosity is Martini's correlation in micropoise.
 
-Effective parameters that a rig can need beyond the printed model, each 1 or 0 by default:
-``phi`` (gas_stiffness_factor) scales the Schmidt pressure force on the piston (leakage past a
-loose piston lets only part of the pressure swing act), ``k_x`` (extra_stiffness) is a linear
-spring on the piston about equilibrium (negative for the attraction of a neighbouring magnet),
-each magnet's ``strength_factor`` scales M^2 R^4, ``c_d`` is displacer rod friction, and
-``F_ext(t, y)`` is an external force (the finger that plucks the piston in the simulated rig).
+Effective parameters beyond the printed model, each 1 or 0 by default: ``phi``
+(gas_stiffness_factor) scales the Schmidt pressure force on the piston, ``k_x``
+(extra_stiffness) is a linear spring on the piston about equilibrium, each magnet's
+``strength_factor`` scales M^2 R^4, ``c_d`` is displacer rod friction, and ``F_ext(t, y)`` is an
+external force (the finger that plucks the piston in the simulated rig). ``phi`` and ``k_x`` are
+knobs a fit can turn, not mechanisms: docs/engine-model.md compares them with the physical
+candidates (a leak, dead volume, eddy currents, a spring between the two magnets).
+
+One source, several forms. ``_rhs_source`` writes the equations once, as float statements;
+``make_fast_rhs`` compiles that text into a function and ``make_inline_rhs`` inlines it into the
+generated DOP853 step loop (``integrate.dop853``). Three forms exist for speed or accuracy and are
+checked against that source term by term in tests/model/test_engine.py: ``make_vector_rhs``
+(numpy, states of shape (4, m), or (4, N, m) for N engines), ``smooth_deviation_rhs`` (the smooth
+part written as deviations from rest, for the Lyapunov coefficient) and ``linear_stiffness`` (the
+restoring forces' derivative at rest). ``make_rhs`` wraps the fast form for arrays.
 
 Integration: DOP853 (8th-order Dormand-Prince) with rtol = 1e-10 and absolute tolerances
-1e-12 m and 1e-10 m/s, dense output at the requested times. ``simulate`` runs it in
-``integrate.dop853`` on the equations as float statements (``_rhs_source``, inlined into the
-generated step loop): the same method, error norm and step control as scipy's ``solve_ivp``
-(``method="scipy"``), so the same steps and accuracy, about six times faster
-(benchmarks/engine_speed.py). ``simulate_batch`` integrates many parameter sets as one numpy
-system. ``make_rhs`` (arrays) and ``make_fast_rhs`` (floats) are the same equations as functions.
+1e-12 m and 1e-10 m/s, dense output at the requested times, in ``integrate.dop853``: the same
+method, error norm and step control as scipy's ``solve_ivp`` (``method="scipy"``), so the same
+steps and accuracy, about six times faster (benchmarks/engine_speed.py). Every integration is
+bounded by a step budget and raises ``integrate.IntegrationError`` (with the time reached) when
+it cannot go on. ``simulate_batch`` integrates many parameter sets as one numpy system.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import cached_property
 from typing import Callable, Sequence
 
 import numpy as np
@@ -85,26 +94,29 @@ class EngineParams:
     k_x: float
     g: float = magnetic.G
 
-    @property
+    @cached_property  # computed once per instance (a root solve); replace() gives a fresh instance
     def z_d0(self) -> float:
         """Displacer magnet gap at equilibrium (eq. 4.4), m."""
         return magnetic.pair_equilibrium_gap(self.m_d, self.c_mag_d, self.t_mag_d, self.g)
 
-    @property
+    @cached_property
     def z_p0(self) -> float:
         """Power-piston magnet gap at equilibrium (eq. 4.5 with F = 1 at mid-stroke), m."""
         return magnetic.pair_equilibrium_gap(self.m_p, self.c_mag_p, self.t_mag_p, self.g)
 
     def with_hot_temperature(self, t_h: float) -> "EngineParams":
+        """The same engine with the hot end at ``t_h`` (K)."""
         return replace(self, t_h=t_h)
 
     def schmidt_ab(self, t_h: float | None = None) -> tuple[float, float]:
+        """a, b (1/m) of F = 1 - a x_p + b x_d at ``t_h`` (default: this engine's T_h), eq. 2.14-2.15."""
         t_h = self.t_h if t_h is None else t_h
         s = schmidt.schmidt_s(self.v_em, self.v_cm, t_h, self.t_k, self.v_h, self.v_r, self.v_k)
         return schmidt.schmidt_ab(self.a_p, self.a_d, s, t_h, self.t_k, self.a_r)
 
     @property
     def viscosity(self) -> float:
+        """Gas viscosity in the cooler (Pa s): Martini's correlation at T_k, P_m."""
         return schmidt.martini_viscosity(self.t_k, self.p_m)
 
 
@@ -295,27 +307,51 @@ def make_rhs(p: EngineParams, hot_temperature: Callable[[float], float] | None =
 
 
 def simulate(p: EngineParams, t_eval: np.ndarray, y0=(0.0, 0.0, 0.0, 0.0), hot_temperature=None, force=None,
-             rtol: float = RTOL, atol=ATOL, method: str = "fast") -> np.ndarray:
-    """Integrate from ``t_eval[0]`` with state ``y0``; returns the states at ``t_eval``, shape (4, n).
+             rtol: float = RTOL, atol=ATOL, method: str = "fast", max_steps: int = integrate.MAX_STEPS) -> np.ndarray:
+    """Integrate the engine from ``t_eval[0]`` with state ``y0``; the states at ``t_eval``.
 
-    ``method="fast"`` (default) runs DOP853 in ``integrate.dop853`` on the inlined float equations:
-    the same method, tolerances and steps as ``method="scipy"`` (``solve_ivp(method="DOP853")``),
-    about six times faster (benchmarks/engine_speed.py).
+    Parameters
+    ----------
+    p : EngineParams
+        The engine.
+    t_eval : array_like
+        Increasing output times, s.
+    y0 : sequence of 4 floats
+        (x_d, xdot_d, x_p, xdot_p) at ``t_eval[0]``, m and m/s from equilibrium.
+    hot_temperature : callable, optional
+        ``hot_temperature(t)`` in K, overriding ``p.t_h``.
+    force : callable, optional
+        ``force(t, y)`` in N on the power piston (``y`` a tuple of 4 floats).
+    rtol, atol : float, float or sequence of 4
+        Integration tolerances.
+    method : {"fast", "scipy"}
+        "fast" runs ``integrate.dop853`` on the inlined float equations: the same method,
+        tolerances and steps as "scipy" (``solve_ivp(method="DOP853")``), about six times faster.
+    max_steps : int
+        Step budget of the "fast" method (``integrate.MAX_STEPS``).
+
+    Returns
+    -------
+    ndarray
+        States, shape (4, len(t_eval)).
+
+    Raises
+    ------
+    integrate.IntegrationError
+        The integration could not reach ``t_eval[-1]`` (its ``.t`` is the time reached, s).
     """
     t_eval = np.asarray(t_eval, dtype=float)
     if t_eval.size == 1:
         return np.asarray(y0, dtype=float).reshape(4, 1)
     if method == "fast":
-        try:
-            return integrate.dop853(make_inline_rhs(p, hot_temperature, force), t_eval, y0, rtol, atol).y
-        except (RuntimeError, ZeroDivisionError, OverflowError) as exc:
-            raise RuntimeError(f"engine integration failed: {exc}") from None
+        return integrate.dop853(make_inline_rhs(p, hot_temperature, force), t_eval, y0, rtol, atol,
+                                max_steps=max_steps).y
     if method != "scipy":
         raise ValueError(f"method must be 'fast' or 'scipy', got {method!r}")
     sol = solve_ivp(make_rhs(p, hot_temperature, force), (t_eval[0], t_eval[-1]), np.asarray(y0, dtype=float),
                     method="DOP853", t_eval=t_eval, rtol=rtol, atol=atol)
     if not sol.success:
-        raise RuntimeError(f"engine integration failed: {sol.message}")
+        raise integrate.IntegrationError(sol.t[-1] if sol.t.size else t_eval[0], t_eval[-1], sol.message)
     return sol.y
 
 
@@ -333,9 +369,47 @@ def linear_stiffness(p: EngineParams, t_h: float | None = None) -> np.ndarray:
     return np.array([[k_dd, k_dp], [k_pd, k_pp]])
 
 
+def _gap_deviation(z0: float, x: float, t: float) -> float:
+    """shape(z0 + x) - shape(z0) of eq. 4.38, written without cancellation."""
+    out = 0.0
+    for z, s in ((z0, 1.0), (z0 + 2 * t, 1.0), (z0 + t, -2.0)):
+        out -= s * x * (2 * z + x) / (z * z * (z + x) ** 2)
+    return out
+
+
+def smooth_deviation_rhs(p: EngineParams) -> Callable[[np.ndarray], np.ndarray]:
+    """The smooth part of the engine equations, ``f(y) -> array of 4``, in deviations from rest.
+
+    ``make_fast_rhs`` without the head loss and with only the laminar part of the cooler loss,
+    each force written as its change from rest (magnet forces minus the weight they carry,
+    P - P_m, P_s - P_m), so that the third differences the Lyapunov coefficient takes do not
+    drown in the rounding of ~1 N forces that cancel at rest.
+    """
+    a, b = p.schmidt_ab()
+    r = schmidt.laminar_resistance(p.rho, p.viscosity, p.d_h, p.length, p.friction_model)
+    z_d0, z_p0 = p.z_d0, p.z_p0
+    c_rod = p.a_r / p.v_sm if p.a_r else 0.0
+
+    def f(y):
+        x_d, v_d, x_p, v_p = (float(v) for v in y)
+        ell = -a * x_p + b * x_d
+        d_press = -p.p_m * ell / (1.0 + ell)  # P - P_m
+        u = (p.a_p * v_p - 2.0 * p.a_d * v_d) / p.a_k
+        f_d = p.a_d * r * u + p.c_mag_d * _gap_deviation(z_d0, x_d, p.t_mag_d) - p.c_d * v_d
+        if p.a_r:
+            f_d -= p.a_r * (d_press - p.p_m * math.expm1(-p.gamma * math.log1p(c_rod * x_d)))
+        f_p = (-p.phi * p.a_p * d_press - (p.f_l + p.f_c * x_p * x_p) * v_p
+               + p.c_mag_p * _gap_deviation(z_p0, x_p, p.t_mag_p) - p.k_x * x_p)
+        return np.array([v_d, f_d / p.m_d, v_p, f_p / p.m_p])
+
+    return f
+
 
 def engine_params(cfg, hot_temperature_k: float | None = None) -> EngineParams:
-    """EngineParams from a setup's ``engine`` section (``fpse_lab.setupfile.Engine``)."""
+    """EngineParams from a setup's ``engine`` section (``fpse_lab.setupfile.Engine``, read by attribute).
+
+    ``hot_temperature_k`` overrides the section's T_h.
+    """
     d, pp = cfg.displacer, cfg.piston
 
     def constant(moving) -> float:

@@ -31,7 +31,9 @@ Choices made where the thesis is ambiguous (see docs/gas_spring.md):
   ``eps1`` switches the nonlinear pressure loss and ``HOT1`` is how it enters.
   :func:`pressure_loss` evaluates the printed polynomial for reference only.
 
-numpy/scipy only; pure functions, small frozen dataclasses out.
+The limit cycles, spectra and amplitude maps of section 3.2 are measured on these simulations
+in ``fpse_lab.analysis.limit_cycle`` (with analysis's spectral peak); figures are in
+``fpse_lab.plots.gas_spring``. Pure functions, small frozen dataclasses out.
 """
 
 from __future__ import annotations
@@ -41,7 +43,9 @@ from typing import Sequence
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from scipy.optimize import brentq
+
+from .hopf import find_crossings
+from .integrate import IntegrationError
 
 __all__ = [
     "DESIGN_FREQUENCY_HZ",
@@ -63,11 +67,8 @@ __all__ = [
     "hot3",
     "rhs",
     "simulate",
-    "LimitCycle",
-    "limit_cycle",
-    "spectrum",
-    "AmplitudeMap",
-    "amplitude_map",
+    "window_times",
+    "simulate_grid",
     "to_hz",
 ]
 
@@ -261,17 +262,6 @@ def _max_real(vary: str, value: float, kp: float, fl: float, coefficients) -> fl
     return float(np.max(np.linalg.eigvals(jacobian(args["kp"], args["fl"], coefficients)).real))
 
 
-def _eigen_derivative(J: np.ndarray, dJ: np.ndarray, lam: complex) -> complex:
-    """d lambda / d alpha = (w^H dJ v) / (w^H v) for a simple eigenvalue lam of J."""
-    w_all, v_all = np.linalg.eig(J)
-    k = int(np.argmin(np.abs(w_all - lam)))
-    v = v_all[:, k]
-    wl, u_all = np.linalg.eig(J.conj().T)  # left eigenvectors of J
-    m = int(np.argmin(np.abs(wl - np.conj(lam))))
-    u = u_all[:, m]
-    return complex((u.conj() @ dJ @ v) / (u.conj() @ v))
-
-
 def hopf_point(
     vary: str = "fl",
     kp: float = 0.0,
@@ -283,37 +273,39 @@ def hopf_point(
 ) -> HopfPoint:
     """Find where the critical eigenvalue pair of eq. 3.9 crosses the imaginary axis (sec. 3.1).
 
-    ``vary`` ("fl" or "kp") is solved for with :func:`scipy.optimize.brentq` on the largest
-    real part of the eigenvalues within ``bracket`` (default (-1, 0) for fl and (0, 1) for kp,
-    the ranges of Fig. 3.2-3.4); the other parameter is fixed at the given value.  Raises
-    ValueError when the largest real part has the same sign at both ends of the bracket.
-    The crossing speed (condition iii) is the analytic eigenvalue derivative
-    (w^H dJ/d alpha v)/(w^H v), with dJ/dfl = 1/m_p and dJ/dkp = -1/m_p at entry (4, 4)/(4, 3).
-    ``axis_tol`` is how close to the imaginary axis a real part counts as zero for
-    condition (ii); ``xtol`` is brentq's tolerance on the parameter.
+    ``vary`` ("fl" or "kp") is solved for within ``bracket`` (default (-1, 0) for fl and (0, 1)
+    for kp, the ranges of Fig. 3.2-3.4) by the project's one crossing finder
+    (``hopf.find_crossings``: Brent's method on the largest real part of the oscillatory
+    eigenvalues); the other parameter is fixed at the given value. Raises ValueError when no
+    pair crosses within the bracket. The crossing speed (condition iii) is the eigenvalue
+    derivative (w^H dJ/d alpha v)/(w^H v) with the left and right eigenvectors (dJ/dfl = 1/m_p,
+    dJ/dkp = -1/m_p at entry (4, 4)/(4, 3)). ``axis_tol`` is how close to the imaginary axis a
+    real part counts as zero for condition (ii); ``xtol`` is the tolerance on the parameter.
     """
     _check_vary(vary)
     c = get_coefficients(coefficients)
     if bracket is None:
         bracket = (-1.0, 0.0) if vary == "fl" else (0.0, 1.0)
     lo, hi = float(bracket[0]), float(bracket[1])
-    g_lo = _max_real(vary, lo, kp, fl, c)
-    g_hi = _max_real(vary, hi, kp, fl, c)
-    if not np.isfinite(g_lo * g_hi) or g_lo * g_hi > 0:
+
+    def jac(v: float) -> np.ndarray:
+        return jacobian(kp, v, c) if vary == "fl" else jacobian(v, fl, c)
+
+    crossings = find_crossings(jac, sorted((lo, hi)), xtol=xtol)
+    if not crossings:
         fixed = f"kp={kp}" if vary == "fl" else f"fl={fl}"
         raise ValueError(
             f"no crossing of the imaginary axis for {vary} in [{lo}, {hi}] at {fixed} "
-            f"({c.name} coefficients): the largest real part is {g_lo:+.4g} at {vary}={lo} and "
-            f"{g_hi:+.4g} at {vary}={hi}; widen or move the bracket"
+            f"({c.name} coefficients): the largest real part is {_max_real(vary, lo, kp, fl, c):+.4g} at "
+            f"{vary}={lo} and {_max_real(vary, hi, kp, fl, c):+.4g} at {vary}={hi}; widen or move the bracket"
         )
-    value = brentq(lambda v: _max_real(vary, v, kp, fl, c), lo, hi, xtol=xtol, rtol=4 * np.finfo(float).eps)
-    kp_c, fl_c = (kp, value) if vary == "fl" else (value, fl)
-    J = jacobian(kp_c, fl_c, c)
+    cross = crossings[0]
+    kp_c, fl_c = (kp, cross.value) if vary == "fl" else (cross.value, fl)
+    J = jac(cross.value)
     lam = np.linalg.eigvals(J)
     order = np.argsort(-lam.real, kind="stable")
     pair, rest = lam[order[:2]], lam[order[2:]]  # critical pair = largest real parts
-    crit = pair[np.argmax(pair.imag)]
-    others = tuple(complex(z) for z in np.sort_complex(rest))
+    crit = cross.eigenvalue
     # (ii): the critical pair is a complex-conjugate pair on the axis, the others are off it
     one_pair = bool(
         crit.imag > axis_tol
@@ -321,28 +313,21 @@ def hopf_point(
         and np.all(np.abs(pair.real) < axis_tol)
         and np.all(np.abs(rest.real) > axis_tol)
     )
-    # (iii): d lambda / d alpha from the left and right eigenvectors
-    dJ = np.zeros((4, 4))
-    if vary == "fl":
-        dJ[3, 3] = 1.0 / c.m_p
-    else:
-        dJ[3, 2] = -1.0 / c.m_p
-    speed = _eigen_derivative(J, dJ, crit).real
     # (i): the origin is an equilibrium of the full nonlinear model, and an isolated one
     f0 = rhs(0.0, np.zeros(4), kp=kp_c, kc=1.0, fl=fl_c, fc=1.0, eps=(1, 1, 1), coefficients=c)
     equilibrium = bool(np.all(f0 == 0.0) and abs(np.linalg.det(J)) > 1e-12)
     return HopfPoint(
         parameter=vary,
-        value=float(value),
+        value=cross.value,
         kp=float(kp_c),
         fl=float(fl_c),
-        eigenvalue=complex(crit),
-        omega=float(abs(crit.imag)),
-        other_eigenvalues=others,
-        crossing_speed=float(speed),
+        eigenvalue=crit,
+        omega=cross.omega,
+        other_eigenvalues=cross.others,
+        crossing_speed=cross.speed,
         equilibrium_at_origin=equilibrium,
         one_imaginary_pair=one_pair,
-        transversal=bool(abs(speed) > 1e-9),
+        transversal=bool(abs(cross.speed) > 1e-9),
         coefficients=c.name,
     )
 
@@ -398,7 +383,7 @@ def simulate(
 
     ``t_eval``: None for the solver's own steps, an int n for n evenly spaced samples on
     [0, t_end], or an array of times.  Returns ``(t, X)`` with X of shape (4, len(t)).
-    Raises RuntimeError if the solver fails (e.g. the response diverges).
+    Raises ``integrate.IntegrationError`` if the solver fails (e.g. the response diverges).
     """
     x0 = np.asarray(x0, dtype=float)
     if x0.shape != (4,):
@@ -412,187 +397,19 @@ def simulate(
         args=(kp, kc, fl, fc, eps, c),
     )
     if not sol.success:
-        raise RuntimeError(f"integration of eq. 3.11 failed: {sol.message}")
+        raise IntegrationError(sol.t[-1] if sol.t.size else 0.0, t_end, f"eq. 3.11: {sol.message}")
     return sol.t, sol.y
 
 
-# --------------------------------------------------------------------------- limit cycles
+# --------------------------------------------------------------------------- grids of engines
 
 
-def _peak_abs(X: np.ndarray) -> np.ndarray:
-    """Peak |x| along the last axis, refined by a parabola through the largest sample and its
-    neighbours (samples must be evenly spaced)."""
-    A = np.abs(X)
-    n = A.shape[-1]
-    k = np.clip(np.argmax(A, axis=-1), 1, n - 2)
-    ym = np.take_along_axis(A, (k - 1)[..., None], -1)[..., 0]
-    y0 = np.take_along_axis(A, k[..., None], -1)[..., 0]
-    yp = np.take_along_axis(A, (k + 1)[..., None], -1)[..., 0]
-    den = ym - 2.0 * y0 + yp
-    with np.errstate(divide="ignore", invalid="ignore"):
-        corr = np.where(den < 0, -0.125 * (yp - ym) ** 2 / den, 0.0)
-    return np.maximum(y0, y0 + corr)
-
-
-def _frequency(t: np.ndarray, x: np.ndarray) -> float:
-    """Nondimensional angular frequency from interpolated upward crossings of x - mean(x)."""
-    y = x - x.mean()
-    i = np.nonzero((y[:-1] < 0.0) & (y[1:] >= 0.0))[0]
-    if i.size < 2:
-        return float("nan")
-    tc = t[i] - y[i] * (t[i + 1] - t[i]) / (y[i + 1] - y[i])
-    return float(2.0 * np.pi * (tc.size - 1) / (tc[-1] - tc[0]))
-
-
-@dataclass(frozen=True)
-class LimitCycle:
-    """Steady oscillation of eq. 3.11 measured over the last ``window`` time units.
-
-    ``amplitude_*`` is the peak displacement max|x| (what the thesis reads off Fig. 3.7-3.10),
-    ``half_range_*`` is (max - min)/2 and ``mean_*`` the offset (the quadratic HOT2/HOT3 terms
-    make the cycle asymmetric).  ``omega`` is in nondimensional rad per unit time, ``frequency_hz``
-    uses the 30 Hz design frequency of Appendix A.  ``drift`` is the relative change of the
-    amplitudes between the two halves of the window; ``converged`` means drift < tolerance.
-    """
-
-    amplitude_xd: float
-    amplitude_xp: float
-    half_range_xd: float
-    half_range_xp: float
-    mean_xd: float
-    mean_xp: float
-    omega: float
-    frequency_hz: float
-    period: float
-    drift: float
-    converged: bool
-
-
-def _window_stats(X: np.ndarray):
-    """Amplitude, half-range, mean of x_d and x_p and the drift between the window halves.
-
-    X has shape (4, ..., m) with m evenly spaced samples over the window.
-    """
-    m = X.shape[-1]
-    P = X[[0, 2]]
-    amp = _peak_abs(P)
-    half_range = 0.5 * (P.max(axis=-1) - P.min(axis=-1))
-    mean = P.mean(axis=-1)
-    a1 = _peak_abs(P[..., : m // 2 + 1])
-    a2 = _peak_abs(P[..., m // 2 :])
-    drift = np.max(np.abs(a2 - a1) / np.maximum(np.maximum(a1, a2), 1e-3), axis=0)
-    return amp, half_range, mean, drift
-
-
-def _window_times(t_end: float, window: float, dt_sample: float) -> np.ndarray:
+def window_times(t_end: float, window: float, dt_sample: float) -> np.ndarray:
+    """Evenly spaced sample times of the last ``window`` units of a run to ``t_end``."""
     if not 0 < window < t_end:
         raise ValueError(f"window must be in (0, t_end={t_end}), got {window}")
     n = int(round(window / dt_sample)) + 1
     return np.linspace(t_end - window, t_end, n)
-
-
-def limit_cycle(
-    kp: float = 0.0,
-    kc: float = 0.0,
-    fl: float = 0.0,
-    fc: float = 0.0,
-    eps: Sequence[float] = (0.0, 0.0, 0.0),
-    x0: Sequence[float] = (1.0, 0.0, 1.0, 0.0),
-    t_end: float = 300.0,
-    window: float = 60.0,
-    dt_sample: float = 0.05,
-    coefficients: str | Coefficients = "appendix_c",
-    rtol: float = 1e-9,
-    atol: float = 1e-11,
-    drift_tol: float = 1e-3,
-    design_frequency_hz: float = DESIGN_FREQUENCY_HZ,
-) -> LimitCycle:
-    """Simulate eq. 3.11 from ``x0`` and measure the steady oscillation (section 3.2).
-
-    The first ``t_end - window`` time units are discarded as transient; amplitudes and the
-    frequency (from interpolated upward crossings of the piston's mean) are measured on the
-    last ``window`` units, sampled every ``dt_sample``.  A response that decays to the origin
-    gives amplitudes near zero and ``converged=False`` until it has died out.
-    """
-    tw = _window_times(t_end, window, dt_sample)
-    t, X = simulate(t_end, x0, kp, kc, fl, fc, eps, coefficients, t_eval=tw, rtol=rtol, atol=atol)
-    amp, half, mean, drift = _window_stats(X)
-    omega = _frequency(t, X[2])
-    return LimitCycle(
-        amplitude_xd=float(amp[0]),
-        amplitude_xp=float(amp[1]),
-        half_range_xd=float(half[0]),
-        half_range_xp=float(half[1]),
-        mean_xd=float(mean[0]),
-        mean_xp=float(mean[1]),
-        omega=omega,
-        frequency_hz=float(to_hz(omega, design_frequency_hz)),
-        period=2.0 * np.pi / omega if omega > 0 else float("nan"),
-        drift=float(drift),
-        converged=bool(drift < drift_tol),
-    )
-
-
-def spectrum(
-    t: np.ndarray,
-    x: np.ndarray,
-    design_frequency_hz: float = DESIGN_FREQUENCY_HZ,
-    pad: int = 8,
-):
-    """One-sided amplitude spectrum of an evenly sampled nondimensional signal (Fig. 3.11).
-
-    The mean is removed, a Hann window applied (amplitude-corrected, so a sinusoid of
-    amplitude A peaks near A) and the record zero-padded to ``pad`` times its length to
-    interpolate the peak.  Returns ``(frequency_hz, amplitude)``; frequencies use the design
-    frequency of Appendix A (nondimensional time tau = 2 pi f_design t, see :func:`to_hz`).
-    """
-    t = np.asarray(t, dtype=float)
-    x = np.asarray(x, dtype=float)
-    dt = np.diff(t)
-    dtau = float(np.mean(dt))
-    if not np.allclose(dt, dtau, rtol=1e-6, atol=1e-12):
-        raise ValueError("spectrum needs evenly spaced samples")
-    n = x.size
-    w = np.hanning(n)
-    nfft = int(pad) * n
-    X = np.fft.rfft((x - x.mean()) * w, n=nfft)
-    amp = 2.0 * np.abs(X) / w.sum()
-    cycles_per_tau = np.fft.rfftfreq(nfft, dtau)
-    return to_hz(2.0 * np.pi * cycles_per_tau, design_frequency_hz), amp
-
-
-# --------------------------------------------------------------------------- amplitude map
-
-
-@dataclass(frozen=True, eq=False)
-class AmplitudeMap:
-    """Steady amplitudes of eq. 3.11 over a (kp, kc) grid (Fig. 3.12).
-
-    Arrays have shape (len(kp), len(kc)); entry [i, j] is kp[i], kc[j].  Amplitudes are peak
-    displacements max|x| over the measurement window, as in :class:`LimitCycle`.
-    ``origin_stable`` is True where all eigenvalues of eq. 3.9 have negative real part (kp
-    beyond the Hopf point for this fl): there the response decays towards zero and
-    ``converged`` is typically False only because it has not died out yet.
-    """
-
-    kp: np.ndarray
-    kc: np.ndarray
-    amplitude_xd: np.ndarray
-    amplitude_xp: np.ndarray
-    half_range_xd: np.ndarray
-    half_range_xp: np.ndarray
-    omega: np.ndarray
-    frequency_hz: np.ndarray
-    drift: np.ndarray
-    converged: np.ndarray
-    origin_stable: np.ndarray
-    fl: float
-    fc: float
-    eps: tuple[float, float, float]
-    t_end: float
-    window: float
-    coefficients: str = "appendix_c"
-    nfev: int = 0
 
 
 def _grid_rhs(kp: np.ndarray, kc: np.ndarray, fl: float, fc: float, eps, c: Coefficients):
@@ -636,73 +453,38 @@ def _grid_rhs(kp: np.ndarray, kc: np.ndarray, fl: float, fc: float, eps, c: Coef
     return f
 
 
-def amplitude_map(
-    kp_values: Sequence[float],
-    kc_values: Sequence[float],
+def simulate_grid(
+    kp: np.ndarray,
+    kc: np.ndarray,
+    t_eval: np.ndarray,
     fl: float = -0.02,
     fc: float = 0.05,
     eps: Sequence[float] = (1.0, 1.0, 1.0),
     x0: Sequence[float] = (1.0, 0.0, 1.0, 0.0),
-    t_end: float = 300.0,
-    window: float = 60.0,
-    dt_sample: float = 0.05,
     coefficients: str | Coefficients = "appendix_c",
     rtol: float = 1e-9,
     atol: float = 1e-11,
-    drift_tol: float = 1e-3,
-    design_frequency_hz: float = DESIGN_FREQUENCY_HZ,
-) -> AmplitudeMap:
-    """Steady amplitudes of x_d and x_p over a (kp, kc) grid, Fig. 3.12 (eq. 3.11).
+) -> tuple[np.ndarray, int]:
+    """Integrate eq. 3.11 for N engines with per-engine ``kp``, ``kc`` (shape (N,)) as ONE ODE system.
 
-    Defaults are the thesis's Fig. 3.12 setting: fl = -0.02 and all nonlinear terms on
-    (eps = 1, Ulusoy's cubic load fc = 0.05).  The whole grid is integrated as ONE ODE system:
-    the state (4, N) for the N = len(kp) * len(kc) grid points is flattened into a single
-    :func:`scipy.integrate.solve_ivp` call whose right-hand side evaluates eq. 3.11 on all
-    points at once (``_grid_rhs``, the same equations as :func:`rhs`); only the last ``window`` units are stored (``t_eval``) and measured as in
-    :func:`limit_cycle`.  solve_ivp's error norm is the RMS over all 4N components, so a single
-    point's local error may be up to sqrt(4N) times the tolerance; the defaults are tight
-    enough that the map agrees with point-by-point :func:`limit_cycle` to about 1e-6
-    (benchmarks/amplitude_map.py checks this).
+    The state (4, N) is flattened into a single :func:`scipy.integrate.solve_ivp` call whose
+    right-hand side evaluates eq. 3.11 on all engines at once (``_grid_rhs``, the same equations
+    as :func:`rhs`). solve_ivp's error norm is the RMS over all 4N components, so one engine's
+    local error may be up to sqrt(4N) times the tolerance (the defaults are tight enough for
+    amplitudes to 1e-6). Returns the states at ``t_eval``, shape (4, N, len(t_eval)), and the
+    number of right-hand-side evaluations.
     """
-    kp_values = np.atleast_1d(np.asarray(kp_values, dtype=float))
-    kc_values = np.atleast_1d(np.asarray(kc_values, dtype=float))
-    KP, KC = np.meshgrid(kp_values, kc_values, indexing="ij")
-    kp_flat, kc_flat = KP.ravel(), KC.ravel()
-    n = kp_flat.size
-    c = get_coefficients(coefficients)
-    eps = tuple(float(e) for e in eps)
+    kp = np.atleast_1d(np.asarray(kp, dtype=float))
+    kc = np.broadcast_to(np.asarray(kc, dtype=float), kp.shape)
+    n = kp.size
     x0 = np.asarray(x0, dtype=float)
     if x0.shape != (4,):
         raise ValueError(f"x0 must have 4 entries (x_d, xdot_d, x_p, xdot_p), got shape {x0.shape}")
+    c = get_coefficients(coefficients)
+    f = _grid_rhs(kp, kc, fl, fc, tuple(float(e) for e in eps), c)
     y0 = np.repeat(x0[:, None], n, axis=1).ravel()
-    f = _grid_rhs(kp_flat, kc_flat, fl, fc, eps, c)
-    tw = _window_times(t_end, window, dt_sample)
-    sol = solve_ivp(f, (0.0, float(t_end)), y0, method="DOP853", t_eval=tw, rtol=rtol, atol=atol)
+    t_eval = np.asarray(t_eval, dtype=float)
+    sol = solve_ivp(f, (0.0, float(t_eval[-1])), y0, method="DOP853", t_eval=t_eval, rtol=rtol, atol=atol)
     if not sol.success:
-        raise RuntimeError(f"vectorised integration of eq. 3.11 failed: {sol.message}")
-    X = sol.y.reshape(4, n, -1)
-    amp, half, _, drift = _window_stats(X)
-    omega = np.array([_frequency(sol.t, X[2, k]) for k in range(n)])
-    shape = KP.shape
-    return AmplitudeMap(
-        kp=kp_values,
-        kc=kc_values,
-        amplitude_xd=amp[0].reshape(shape),
-        amplitude_xp=amp[1].reshape(shape),
-        half_range_xd=half[0].reshape(shape),
-        half_range_xp=half[1].reshape(shape),
-        omega=omega.reshape(shape),
-        frequency_hz=to_hz(omega, design_frequency_hz).reshape(shape),
-        drift=drift.reshape(shape),
-        converged=(drift < drift_tol).reshape(shape),
-        origin_stable=np.repeat(
-            np.array([_max_real("kp", float(k), 0.0, fl, c) < 0.0 for k in kp_values])[:, None], kc_values.size, axis=1
-        ),
-        fl=float(fl),
-        fc=float(fc),
-        eps=eps,
-        t_end=float(t_end),
-        window=float(window),
-        coefficients=c.name,
-        nfev=int(sol.nfev),
-    )
+        raise IntegrationError(sol.t[-1] if sol.t.size else 0.0, float(t_eval[-1]), f"eq. 3.11 grid: {sol.message}")
+    return sol.y.reshape(4, n, -1), int(sol.nfev)

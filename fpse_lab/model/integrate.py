@@ -12,6 +12,12 @@ step makes no Python calls at all. Only the step loop is sequential; the 7th-ord
 times is evaluated afterwards in numpy for all steps at once (with ``vfun``, a vectorised
 right-hand side for the three extra stages, or with ``fun`` in a loop).
 
+Every integration is bounded: it raises :class:`IntegrationError` (naming the time reached)
+when the step size falls below ten units in the last place of t, when the state stops being
+finite, when the arithmetic overflows or divides by zero, or when ``max_steps`` accepted and
+rejected steps have been taken (default :data:`MAX_STEPS`), so that no set of parameters can
+keep it running without end.
+
 ``steps=`` replays a given step sequence without error control. Finite-difference Jacobians of
 a simulation (the fit) use it: the nominal run chooses the steps, the perturbed runs reuse
 them, so the difference quotients are smooth in the parameters instead of carrying the noise
@@ -35,6 +41,20 @@ _CHUNK = 2048  # output times per block of the dense output
 MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
 _EXPONENT = -1.0 / 8.0  # error estimator of order 7
+MAX_STEPS = 100_000  # default step budget of one call (accepted + rejected): about 2 s of CPU for the engine
+
+
+class IntegrationError(RuntimeError):
+    """An integration stopped before its end.
+
+    ``t`` is the time reached (the end of the last accepted step), ``t_end`` where it was going,
+    ``reason`` why it stopped (step size too small, state not finite, step budget exhausted,
+    arithmetic error).
+    """
+
+    def __init__(self, t: float, t_end: float, reason: str):
+        self.t, self.t_end, self.reason = float(t), float(t_end), reason
+        super().__init__(f"integration stopped at t = {self.t:.6g} of {self.t_end:.6g}: {reason}")
 
 _N_STAGES = _c.N_STAGES  # 12; stage 13 is f(t + h, y_new), reused as the next step's first stage
 _A, _B, _C, _E3, _E5, _D = _c.A, _c.B, _c.C, _c.E3, _c.E5, _c.D
@@ -110,7 +130,7 @@ def _stepper(n: int, inline: tuple | None = None, constants: tuple[str, ...] = (
     stage instead of a call of ``fun``; ``constants`` are unpacked into locals from ``consts``.
     """
     y = [f"y{j}" for j in range(n)]
-    lines = ["def run(fun, t, t_end, Y, F, h_abs, rtol, atol, max_step, fixed, store, consts):"]
+    lines = ["def run(fun, t, t_end, Y, F, h_abs, rtol, atol, max_step, fixed, store, consts, max_steps):"]
     w = lines.append
     if constants:
         w(f"    {', '.join(constants)}, = consts")
@@ -136,8 +156,11 @@ def _stepper(n: int, inline: tuple | None = None, constants: tuple[str, ...] = (
     w("        rejected_now = False")
     w("        while True:")
     w("            if fixed is None:")
-    w("                if h_abs < min_step:")
-    w("                    raise RuntimeError(f'step size became too small at t = {t}')")
+    w("                if len(store) + rejected >= max_steps:")
+    w("                    raise IntegrationError(t, t_end, f'step budget of {max_steps} steps exhausted')")
+    w("                if not h_abs >= min_step:")
+    w("                    raise IntegrationError(t, t_end, 'step size became too small (the state may have "
+      "stopped being finite)')")
     w("                t_new = t + h_abs")
     w("                if t_new > t_end:")
     w("                    t_new = t_end")
@@ -182,7 +205,7 @@ def _stepper(n: int, inline: tuple | None = None, constants: tuple[str, ...] = (
     w(f"        {', '.join(f'k0_{j}' for j in range(n))} = {', '.join(f'k{last}_{j}' for j in range(n))}")
     w("    return nfev, rejected")
     namespace = {"math": math, "SAFETY": SAFETY, "MIN_FACTOR": MIN_FACTOR, "MAX_FACTOR": MAX_FACTOR,
-                 "EXPONENT": _EXPONENT}
+                 "EXPONENT": _EXPONENT, "IntegrationError": IntegrationError}
     exec(compile("\n".join(lines), f"<dop853 stepper n={n}{' inline' if inline else ''}>", "exec"), namespace)
     return namespace["run"]
 
@@ -209,14 +232,50 @@ def initial_step(fun, t0: float, y0: np.ndarray, f0: np.ndarray, t_end: float, r
 
 
 def dop853(fun: Callable[..., tuple], t_eval, y0, rtol: float = 1e-10, atol=1e-12, vfun: Callable | None = None,
-           max_step: float = math.inf, first_step: float | None = None, steps: Sequence[float] | None = None) -> Solution:
+           max_step: float = math.inf, first_step: float | None = None, steps: Sequence[float] | None = None,
+           max_steps: int = MAX_STEPS) -> Solution:
     """Integrate ``y' = fun(t, *y)`` from ``t_eval[0]`` to ``t_eval[-1]``; states at ``t_eval``.
 
-    ``rtol`` and ``atol`` (scalar or one per component) mean what they mean to scipy's DOP853:
-    the same problem with the same tolerances takes the same steps. ``vfun(t, Y)`` with ``t`` of
-    shape (m,) and ``Y`` of shape (n, m) is an optional vectorised right-hand side used for the
-    dense output; ``steps`` replays a step sequence (from a previous ``Solution.steps``) without
-    error control.
+    Parameters
+    ----------
+    fun : callable or InlineRHS
+        ``fun(t, y0, ..., y_{n-1}) -> tuple`` of n floats.
+    t_eval : array_like
+        Increasing output times; the integration runs from the first to the last.
+    y0 : array_like
+        State at ``t_eval[0]``.
+    rtol, atol : float, float or array_like
+        Tolerances, as scipy's DOP853 means them: the same problem with the same tolerances
+        takes the same steps.
+    vfun : callable, optional
+        ``vfun(t, Y)`` with ``t`` of shape (m,) and ``Y`` of shape (n, m), vectorised right-hand
+        side for the dense output.
+    max_step, first_step : float, optional
+        Largest step; first step (Hairer's choice if None).
+    steps : sequence of float, optional
+        Replay this step sequence (a previous ``Solution.steps``) without error control.
+    max_steps : int
+        Step budget (accepted plus rejected steps).
+
+    Returns
+    -------
+    Solution
+        ``y`` of shape (n, len(t_eval)), the accepted step boundaries, evaluations, rejections.
+
+    Raises
+    ------
+    IntegrationError
+        The step size became too small, the state stopped being finite, the arithmetic failed
+        (overflow, division by zero) or the step budget was exhausted; ``.t`` is the time reached.
+    ValueError
+        ``t_eval`` is empty or decreasing, or ``steps`` does not span it.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> sol = dop853(lambda t, x, v: (v, -x), np.linspace(0.0, np.pi, 3), (1.0, 0.0))
+    >>> bool(abs(sol.y[0, -1] + 1.0) < 1e-9)
+    True
     """
     t_eval = np.asarray(t_eval, dtype=float)
     y0 = np.asarray(y0, dtype=float)
@@ -229,7 +288,12 @@ def dop853(fun: Callable[..., tuple], t_eval, y0, rtol: float = 1e-10, atol=1e-1
     atol_v = np.broadcast_to(np.asarray(atol, dtype=float), (n,)).copy()
     if t_end == t0:
         return Solution(np.repeat(y0[:, None], t_eval.size, axis=1), np.array([t0]), 0, 0)
-    f0 = np.array(fun(t0, *y0), dtype=float)
+    try:
+        f0 = np.array(fun(t0, *y0), dtype=float)
+    except (ZeroDivisionError, OverflowError, ValueError, TypeError) as exc:
+        raise IntegrationError(t0, t_end, f"arithmetic error in the right-hand side ({exc})") from None
+    if not np.all(np.isfinite(f0)) or not np.all(np.isfinite(y0)):
+        raise IntegrationError(t0, t_end, "the initial state or its derivative is not finite")
     fixed = None
     if steps is not None:
         fixed = [float(s) for s in steps]
@@ -245,8 +309,12 @@ def dop853(fun: Callable[..., tuple], t_eval, y0, rtol: float = 1e-10, atol=1e-1
         vfun = fun.vfun if vfun is None else vfun
     else:
         run, consts = _stepper(n), ()
-    nfev, rejected = run(fun, t0, t_end, tuple(y0.tolist()), tuple(f0.tolist()), float(h_abs), float(rtol),
-                         tuple(atol_v.tolist()), float(max_step), fixed, store, consts)
+    try:
+        nfev, rejected = run(fun, t0, t_end, tuple(y0.tolist()), tuple(f0.tolist()), float(h_abs), float(rtol),
+                             tuple(atol_v.tolist()), float(max_step), fixed, store, consts, int(max_steps))
+    except (ZeroDivisionError, OverflowError, ValueError, TypeError) as exc:  # in the right-hand side
+        reached = store[-1][0] + store[-1][1] if store else t0
+        raise IntegrationError(reached, t_end, f"arithmetic error in the right-hand side ({exc})") from None
     data = np.fromiter(chain.from_iterable(store), float, count=len(store) * (2 + n + n * len(_STORED)))
     data = data.reshape(len(store), -1)
     y = _dense(fun, vfun, data, n, t_eval)
@@ -300,13 +368,14 @@ def _dense(fun, vfun, data: np.ndarray, n: int, t_eval: np.ndarray) -> np.ndarra
 
 
 def dop853_batch(vfun: Callable[[float, np.ndarray], np.ndarray], t_eval, y0, rtol: float = 1e-10, atol=1e-12,
-                 max_step: float = math.inf) -> Solution:
+                 max_step: float = math.inf, max_steps: int = MAX_STEPS) -> Solution:
     """DOP853 for N systems at once: ``vfun(t, Y)`` with ``Y`` of shape (n, N, m) (m = 1 while
     stepping, the number of steps in the dense output), returning the same shape.
 
     ``y0`` is (n, N). The steps are shared: each is the smallest that every system accepts
     (scipy's error norm per system, the largest of them), so every system is integrated at
-    least as accurately as alone. Returns ``Solution.y`` of shape (n, N, len(t_eval)).
+    least as accurately as alone. Returns ``Solution.y`` of shape (n, N, len(t_eval)). Raises
+    ``IntegrationError`` as ``dop853`` does.
     """
     t_eval = np.asarray(t_eval, dtype=float)
     y = np.array(y0, dtype=float)[:, :, None]
@@ -333,8 +402,10 @@ def dop853_batch(vfun: Callable[[float, np.ndarray], np.ndarray], t_eval, y0, rt
         h_abs = min(max(h_abs, min_step), max_step)
         rejected_now = False
         while True:
-            if h_abs < min_step:
-                raise RuntimeError(f"step size became too small at t = {t}")
+            if len(ts) + rejected >= max_steps:
+                raise IntegrationError(t, t_end, f"step budget of {max_steps} steps exhausted")
+            if not h_abs >= min_step:
+                raise IntegrationError(t, t_end, "step size became too small (the state may have stopped being finite)")
             t_new = min(t + h_abs, t_end)
             h = t_new - t
             k[0] = f

@@ -8,3 +8,6 @@ and check it has its parts (axes labels, panels, lines).
 Figures are drawn with the Agg backend through ``matplotlib.figure.Figure`` (no pyplot, no
 global state), so plotting works on a machine without a display and in threads.
 """
+
+from .fit import fit_figure  # noqa: E402
+from .stability import stability_figure  # noqa: E402

@@ -1,28 +1,30 @@
-"""Figures of chapter 3 (Fig. 3.2-3.4, 3.7-3.12) from :mod:`fpse_lab.model.gas_spring`.
+"""Figures of chapter 3 (Fig. 3.2-3.4, 3.5-3.12) from :mod:`fpse_lab.model.gas_spring` and
+:mod:`fpse_lab.analysis.limit_cycle`.
 
-Each function computes what it needs, writes one figure to ``path`` and returns the path.
-matplotlib is imported lazily, and figures are drawn on an Agg canvas (``matplotlib.figure.
-Figure`` without pyplot), so importing this module costs nothing and never touches the
-user's interactive backend.
+Each function computes what it needs (simulations of eq. 3.11) and returns a matplotlib
+``Figure`` drawn without pyplot (``plots.common.new_figure``); the caller saves it.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
-from fpse_lab.model import gas_spring as gs
+from matplotlib.figure import Figure
+
+from ..analysis.limit_cycle import AmplitudeMap, spectrum
+from ..model import gas_spring as gs
+from .common import caption, new_figure
 
 __all__ = [
-    "plot_root_locus",
-    "plot_root_locus_panels",
-    "plot_time_response",
-    "plot_phase_portraits",
-    "plot_nonlinear_comparison",
-    "plot_spectrum_comparison",
-    "plot_amplitude_maps",
+    "root_locus_figure",
+    "root_locus_panels_figure",
+    "time_response_figure",
+    "phase_portraits_figure",
+    "nonlinear_comparison_figure",
+    "spectrum_comparison_figure",
+    "amplitude_map_figure",
 ]
 
 #: Values the thesis reads off Fig. 3.11 (oscillation frequencies, Hz) for annotation.
@@ -30,20 +32,8 @@ THESIS_FIG_3_11_HZ = {(0.0, 0.0): 24.2, (0.01, 0.01): 25.5}
 
 
 def _figure(nrows: int = 1, ncols: int = 1, size=(6.4, 4.8)):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=size, layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(nrows, ncols, squeeze=False)
-    return fig, axes
-
-
-def _save(fig, path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    return path
+    fig = new_figure(*size)
+    return fig, fig.subplots(nrows, ncols, squeeze=False)
 
 
 def _draw_locus(ax, vary, values, kp, fl, coefficients):
@@ -65,14 +55,13 @@ def _draw_locus(ax, vary, values, kp, fl, coefficients):
     return sc
 
 
-def plot_root_locus(
-    path,
+def root_locus_figure(
     vary: str = "fl",
     values: Sequence[float] | None = None,
     kp: float = 0.0,
     fl: float = 0.0,
     coefficients="appendix_c",
-) -> Path:
+) -> Figure:
     """Root locus of eq. 3.9 (Fig. 3.2: vary fl in [-1, 0] at kp = 0; Fig. 3.3: vary kp in
     [0, 1] at fl = 0), colour-coded by the varied parameter, with the Hopf point marked."""
     if values is None:
@@ -81,16 +70,15 @@ def plot_root_locus(
     fig, ax = _figure()
     sc = _draw_locus(ax[0, 0], vary, values, kp, fl, coefficients)
     fig.colorbar(sc, ax=ax[0, 0], label=vary)
-    fig.suptitle(f"Root locus, eq. 3.9 ({gs.get_coefficients(coefficients).name} coefficients)")
-    return _save(fig, path)
+    caption(fig, f"Root locus, eq. 3.9 ({gs.get_coefficients(coefficients).name} coefficients)")
+    return fig
 
 
-def plot_root_locus_panels(
-    path,
+def root_locus_panels_figure(
     kp_values: Sequence[float] = (0.2, 0.3, 0.6, 0.8),
     values: Sequence[float] | None = None,
     coefficients="appendix_c",
-) -> Path:
+) -> Figure:
     """Fig. 3.4: root loci for fl in [-1, 0] at several kp (2 x 2 panels by default)."""
     values = np.linspace(-1.0, 0.0, 101) if values is None else np.asarray(values, dtype=float)
     n = len(kp_values)
@@ -101,12 +89,11 @@ def plot_root_locus_panels(
         _draw_locus(ax, "fl", values, kp, 0.0, coefficients)
     for ax in axes.ravel()[n:]:
         ax.set_visible(False)
-    fig.suptitle("Root loci, fl from -1 to 0 (eq. 3.9)")
-    return _save(fig, path)
+    caption(fig, "Root loci, fl from -1 to 0 (eq. 3.9)")
+    return fig
 
 
-def plot_time_response(
-    path,
+def time_response_figure(
     kp: float = 0.1,
     kc: float = 0.1,
     fl: float = 0.0,
@@ -115,7 +102,7 @@ def plot_time_response(
     x0s: Sequence[Sequence[float]] = ((1, 0, 1, 0), (7, 0, 7, 0)),
     t_end: float = 60.0,
     coefficients="appendix_c",
-) -> Path:
+) -> Figure:
     """Fig. 3.5-3.7: displacement responses x_d, x_p of eq. 3.11, one panel per initial
     condition (default: the cubic-spring case of Fig. 3.7)."""
     fig, axes = _figure(len(x0s), 1, size=(7, 2.8 * len(x0s)))
@@ -128,12 +115,11 @@ def plot_time_response(
         ax.set_ylabel("displacement (units)")
         ax.grid(True, lw=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(f"eq. 3.11: kp = {kp:g}, kc = {kc:g}, fl = {fl:g}, fc = {fc:g}, eps = {tuple(eps)}")
-    return _save(fig, path)
+    caption(fig, f"eq. 3.11: kp = {kp:g}, kc = {kc:g}, fl = {fl:g}, fc = {fc:g}, eps = {tuple(eps)}")
+    return fig
 
 
-def plot_phase_portraits(
-    path,
+def phase_portraits_figure(
     kp: float = 0.1,
     kc: float = 0.1,
     fl: float = 0.0,
@@ -142,7 +128,7 @@ def plot_phase_portraits(
     x0s: Sequence[Sequence[float]] = ((1, 0, 1, 0), (7, 0, 7, 0)),
     t_end: float = 100.0,
     coefficients="appendix_c",
-) -> Path:
+) -> Figure:
     """Fig. 3.8: phase portraits (x_d, xdot_d) and (x_p, xdot_p) for several initial
     conditions, converging on the same limit cycle."""
     fig, axes = _figure(1, 2, size=(10, 4.5))
@@ -157,12 +143,11 @@ def plot_phase_portraits(
         ax.set_ylabel("velocity (units)")
         ax.grid(True, lw=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(f"Phase portraits, kp = {kp:g}, kc = {kc:g}, fl = {fl:g}")
-    return _save(fig, path)
+    caption(fig, f"Phase portraits, kp = {kp:g}, kc = {kc:g}, fl = {fl:g}")
+    return fig
 
 
-def plot_nonlinear_comparison(
-    path,
+def nonlinear_comparison_figure(
     cases: Sequence[tuple[float, float]] = ((0.0, 0.0), (0.01, 0.01)),
     fl: float = -0.02,
     fc: float = 0.05,
@@ -170,7 +155,7 @@ def plot_nonlinear_comparison(
     t_end: float = 300.0,
     show: float = 40.0,
     coefficients="appendix_c",
-) -> Path:
+) -> Figure:
     """Fig. 3.9/3.10: steady responses with all nonlinear terms on, for (kp, kc) cases
     (the last ``show`` time units of a ``t_end`` run)."""
     fig, axes = _figure(2, 1, size=(7, 6))
@@ -185,12 +170,11 @@ def plot_nonlinear_comparison(
         ax.grid(True, lw=0.3)
         ax.legend(fontsize=8)
     axes[1, 0].set_xlabel("nondimensional time")
-    fig.suptitle(f"All nonlinear terms on: fl = {fl:g}, fc = {fc:g}, eps = {tuple(eps)}")
-    return _save(fig, path)
+    caption(fig, f"All nonlinear terms on: fl = {fl:g}, fc = {fc:g}, eps = {tuple(eps)}")
+    return fig
 
 
-def plot_spectrum_comparison(
-    path,
+def spectrum_comparison_figure(
     cases: Sequence[tuple[float, float]] = ((0.0, 0.0), (0.01, 0.01)),
     fl: float = -0.02,
     fc: float = 0.05,
@@ -199,7 +183,7 @@ def plot_spectrum_comparison(
     window: float = 300.0,
     coefficients="appendix_c",
     mark_thesis: bool = True,
-) -> Path:
+) -> Figure:
     """Fig. 3.11: amplitude spectra of x_p (Hz, 30 Hz design frequency) for (kp, kc) cases,
     with the thesis's printed peak frequencies (24.2 / 25.5 Hz) as dashed lines."""
     fig, axes = _figure()
@@ -207,7 +191,7 @@ def plot_spectrum_comparison(
     t_eval = np.linspace(t_end - window, t_end, int(20 * window) + 1)
     for kp, kc in cases:
         t, X = gs.simulate(t_end, (1, 0, 1, 0), kp, kc, fl, fc, eps, coefficients, t_eval=t_eval)
-        f, a = gs.spectrum(t, X[2])
+        f, a = spectrum(t, X[2])
         line, = ax.plot(f, a, label=f"kp = {kp:g}, kc = {kc:g}: peak {f[np.argmax(a)]:.2f} Hz")
         thesis = THESIS_FIG_3_11_HZ.get((float(kp), float(kc)))
         if mark_thesis and thesis is not None:
@@ -218,12 +202,12 @@ def plot_spectrum_comparison(
     ax.grid(True, lw=0.3)
     ax.legend(fontsize=8)
     ax.set_title("Frequency spectrum comparison (Fig. 3.11)")
-    return _save(fig, path)
+    return fig
 
 
-def plot_amplitude_maps(path, amap: gs.AmplitudeMap) -> Path:
+def amplitude_map_figure(amap: AmplitudeMap) -> Figure:
     """Fig. 3.12: steady amplitudes of x_d and x_p over (kp, kc) from
-    :func:`fpse_lab.model.gas_spring.amplitude_map`.  The linear Hopf point kp(fl) is drawn
+    :func:`fpse_lab.analysis.limit_cycle.amplitude_map`.  The linear Hopf point kp(fl) is drawn
     as a dashed line (above it the origin is stable and the response decays); points below it
     whose amplitude had not settled by ``t_end`` are marked with red dots."""
     fig, axes = _figure(1, 2, size=(11, 4.5))
@@ -246,5 +230,5 @@ def plot_amplitude_maps(path, amap: gs.AmplitudeMap) -> Path:
         ax.set_xlabel("kc (cubic spring)")
         ax.set_ylabel("kp (linear spring)")
         ax.set_title(name)
-    fig.suptitle(f"Amplitude map (Fig. 3.12): fl = {amap.fl:g}, fc = {amap.fc:g}, eps = {amap.eps}")
-    return _save(fig, path)
+    caption(fig, f"Amplitude map (Fig. 3.12): fl = {amap.fl:g}, fc = {amap.fc:g}, eps = {amap.eps}")
+    return fig

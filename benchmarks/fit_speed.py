@@ -7,8 +7,8 @@ their effective parameters changed a little), sampled at 1 kHz for 6 s with 6 um
 (about what the Philtec probe gives at 2 mm), and fitted with the setup's ``fit.free``
 parameters plus the initial state and the offset, from the decay estimate (a damped-sinusoid
 fit) -- the whole 6 s, not trimmed to where the decay sinks into the noise as ``fit_run``
-does. Printed: wall time, simulations, R^2 and each parameter against its true value in
-standard errors.
+does. Printed: wall and CPU time (the machine is shared: CPU time is the steadier number), simulations,
+R^2 and each parameter against its true value in standard errors.
 """
 
 from __future__ import annotations
@@ -35,14 +35,14 @@ def case(name: str, changes: dict, seed: int) -> None:
     x = engine.simulate(truth, t, (0.0, 0.0, 2e-3, 0.0))[2] + 2e-5
     x = x + np.random.default_rng(seed).normal(0.0, NOISE, t.size)
     free = list(setup.fit.free)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     fn, zeta = fit.damped_sinusoid(t, x)
     x0, v0, off = fit.sinusoid_state(t, x, fn, zeta)
     params = fit.parameters(p)
     start = fit.start_values(p, free, params, fn, zeta)
     fr = fit.fit_decays(p, [fit.Decay(t, x, name, x0, v0, off)], free, params, start)
-    wall = time.perf_counter() - t0
-    print(f"{name}: {DURATION:g} s at {FS:g} Hz, free {free}: {wall:.2f} s wall, {fr.nfev} simulations, "
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    print(f"{name}: {DURATION:g} s at {FS:g} Hz, free {free}: {wall:.2f} s wall ({cpu:.2f} s CPU), {fr.nfev} simulations, "
           f"R^2 = {fr.r2:.5f}, residual {fr.residual_rms:.2e} m")
     true = {n: params[n].get(truth) for n in free} | {"x_p0[0]": 2e-3, "v_p0[0]": 0.0, "offset[0]": 2e-5}
     for n, v, se in zip(fr.names, fr.values, fr.stderr):

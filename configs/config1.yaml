@@ -5,20 +5,18 @@ name: config1
 description: >-
   First arrangement (Fig. 5.3): both magnetic springs close together. Measured free decay of
   the power piston (Fig. 5.7, log decrement): damping ratio 0.31, natural frequency 1.59 Hz.
-  Effective parameters changed from Appendix B, and why: (1) gas_stiffness_factor 1.0 -> 0.05:
-  Appendix B's sealed Schmidt volume is a 293 N/m gas spring; with the short, straight rod of
-  this arrangement the gas leaks freely past the graphite piston in its glass cylinder and only
-  5 % of the pressure force acts on it (14.7 N/m). (In config2 the tilted rod presses the piston
-  against the glass, closing part of that clearance: factor 0.295 there.) (2)
-  extra_stiffness_n_per_m 0 -> -43.2: the attraction between the displacer's top magnet and
-  the power piston's magnets (section 5.1: "the magnetic interference between the two magnetic
-  springs are found to be high") acts as a negative spring; it takes the piston's stiffness
-  from 53.3 N/m (magnet 38.7 + gas 14.7) to 10.1 N/m, the measured 1.59 Hz. No positive
-  stiffness can do this: the magnet alone rings at 3.11 Hz whatever its strength (f =
-  sqrt(g/z)/pi in the dipole law), so a lower frequency needs a softening force. The piston
-  stays statically stable over the whole TEC range (6.2 N/m with the hot end at 25 C, 10.4 N/m
-  at 350 C). (3) load.linear_damping_n_s_per_m 0.05 (Exp1's fl) -> 0.626: eddy currents and rod
-  friction from the magnets' interference (section 5.1) damp the piston to zeta = 0.31.
+  Appendix B's engine rings at 9.1 Hz with zeta 0.004 (sealed gas spring 293 N/m, magnet
+  38.7 N/m, Exp1's load 0.05 N s/m). The effective parameters below are a FIT to the two
+  measured numbers, not an explanation: gas_stiffness_factor 1 -> 0.05, extra_stiffness_n_per_m
+  0 -> -43.24 and load.linear_damping_n_s_per_m 0.05 -> 0.626 are three numbers for two, and
+  only phi k_gas + k_x is fixed by the frequency (phi = 0.05 was chosen so that the piston stays
+  statically stable over the TEC range, 6.2 N/m at 25 C). No physical mechanism examined gives
+  this pair (docs/engine-model.md, fpse_lab/model/effective.py): a leak or a dead volume only
+  removes gas stiffness, and the piston cannot ring below its magnet alone (3.11 Hz); eddy
+  currents damp without softening; the magnetic interference modelled as a spring between the
+  displacer's and the piston's magnets (eq. 4.1) turns the displacer's stiffness to -4.6 N/m
+  and the engine flutters (+14.7 1/s at 2.7 Hz), which the measured decay contradicts: a
+  softening on the piston alone needs the displacer held still.
 duration_s: 20.0
 
 engine:
@@ -46,11 +44,11 @@ engine:
     head_loss: 0.05                  # k_h (Exp1)
     friction_model: reynolds
   load:
-    linear_damping_n_s_per_m: 0.626  # EFFECTIVE, see description (Exp1: fl = 0.05)
+    linear_damping_n_s_per_m: 0.626  # FIT to the measured decay, see description (Exp1: fl = 0.05)
     cubic_damping_n_s_per_m3: 0.0    # the measured decay shows no amplitude dependence
   effective:
-    gas_stiffness_factor: 0.05       # EFFECTIVE, see description (Appendix B: sealed, 1.0)
-    extra_stiffness_n_per_m: -43.24  # EFFECTIVE, magnetic interference, see description
+    gas_stiffness_factor: 0.05       # FIT to the measured decay, see description (Appendix B: sealed, 1.0)
+    extra_stiffness_n_per_m: -43.24  # FIT to the measured decay, see description (no mechanism found)
 
 sensor:
   backend: sim

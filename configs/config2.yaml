@@ -5,14 +5,16 @@ name: config2
 description: >-
   Second arrangement (Fig. 5.4): power-piston magnet elevated on a longer rod. Measured free
   decay of the power piston (Fig. 5.8, log decrement): damping ratio 0.21, natural frequency
-  5.60 Hz. Effective parameters changed from Appendix B, and why: (1) gas_stiffness_factor
-  1.0 -> 0.295: Appendix B's sealed Schmidt volume gives a gas spring of 293 N/m, which with the
-  magnet's 38.7 N/m would ring at 9.0 Hz; only 29.5 % of the Schmidt pressure force acting on
-  the piston (leakage past the graphite piston in its glass cylinder) gives the measured
-  5.60 Hz. The rod tilt of section 5.1 presses the piston against the glass, so it leaks less
-  than in config1 (factor 0.05 there). (2) load.linear_damping_n_s_per_m 0.05 (Exp1's fl) ->
-  1.49: the tilted rod rubbing its casing (section 5.1) is what damps the piston to
-  zeta = 0.21.
+  5.60 Hz. Appendix B's engine rings at 9.1 Hz with zeta 0.004 (sealed gas spring 293 N/m,
+  magnet 38.7 N/m, Exp1's load 0.05 N s/m). The effective parameters below are a FIT to the
+  two measured numbers with no degree of freedom left, not an explanation:
+  gas_stiffness_factor 1 -> 0.295 and load.linear_damping_n_s_per_m 0.05 -> 1.49. Of the
+  mechanisms examined (docs/engine-model.md, fpse_lab/model/effective.py) a leak past the
+  piston cannot give this pair (the leak that softens the gas spring that much dissipates
+  zeta 0.5 on its own); a dead volume can (0.77 L at the cold end, 1.8 times the working
+  volume, no loss) but leaves the damping to something else; eddy currents damp without
+  softening and would need a conductor within about 8 mm of the magnet. The thesis blames rod
+  friction from the tilted rod (section 5.1) for the damping.
 duration_s: 20.0
 
 engine:
@@ -40,10 +42,10 @@ engine:
     head_loss: 0.05                  # k_h (Exp1)
     friction_model: reynolds
   load:
-    linear_damping_n_s_per_m: 1.49   # EFFECTIVE, see description (Exp1: fl = 0.05)
+    linear_damping_n_s_per_m: 1.49   # FIT to the measured decay, see description (Exp1: fl = 0.05)
     cubic_damping_n_s_per_m3: 0.0    # the measured decay shows no amplitude dependence
   effective:
-    gas_stiffness_factor: 0.295      # EFFECTIVE, see description (Appendix B: sealed, 1.0)
+    gas_stiffness_factor: 0.295      # FIT to the measured decay, see description (Appendix B: sealed, 1.0)
     extra_stiffness_n_per_m: 0.0
 
 sensor:

@@ -4,14 +4,12 @@
 name: config3
 description: >-
   Third arrangement (Fig. 5.5): config2 with the expansion space doubled (V_em from 13 mm to
-  26 mm of height). The thesis gives no figures, only that it decayed much like config2; with
-  config2's effective parameters the larger V_em softens the gas spring, so this model predicts
-  about 5.0 Hz and a damping ratio of about 0.23. Effective parameters as in config2: Effective parameters changed from Appendix B, and why: (1) gas_stiffness_factor
-  1.0 -> 0.295: Appendix B's sealed Schmidt volume gives a gas spring of 293 N/m, which with the
-  magnet's 38.7 N/m would ring at 9.0 Hz; only 29.5 % of the Schmidt pressure force acting on
-  the piston (leakage past the graphite piston in its glass cylinder) gives the measured
-  5.60 Hz. (2) load.linear_damping_n_s_per_m 0.05 (Exp1's fl) -> 1.49: the tilted rod rubbing
-  its casing (section 5.1) is what damps the piston to zeta = 0.21.
+  26 mm of height). The thesis gives no figures, only that it decayed much like config2. The
+  effective parameters are config2's (a FIT to config2's measured 5.60 Hz / 0.21, not an
+  explanation: gas_stiffness_factor 1 -> 0.295, load.linear_damping_n_s_per_m 0.05 -> 1.49,
+  see config2 and docs/engine-model.md); with them the larger V_em softens the gas spring and
+  this model predicts about 5.05 Hz and a damping ratio of about 0.23, a prediction resting on
+  that fit.
 duration_s: 20.0
 
 engine:
@@ -39,10 +37,10 @@ engine:
     head_loss: 0.05                  # k_h (Exp1)
     friction_model: reynolds
   load:
-    linear_damping_n_s_per_m: 1.49   # EFFECTIVE, see description (Exp1: fl = 0.05)
+    linear_damping_n_s_per_m: 1.49   # FIT to the measured decay, see description (Exp1: fl = 0.05)
     cubic_damping_n_s_per_m3: 0.0    # the measured decay shows no amplitude dependence
   effective:
-    gas_stiffness_factor: 0.295      # EFFECTIVE, see description (Appendix B: sealed, 1.0)
+    gas_stiffness_factor: 0.295      # FIT to the measured decay, see description (Appendix B: sealed, 1.0)
     extra_stiffness_n_per_m: 0.0
 
 sensor:

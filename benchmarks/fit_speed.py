@@ -6,7 +6,7 @@ A decay is simulated with the engine itself from known parameters (config1 and c
 their effective parameters changed a little), sampled at 1 kHz for 6 s with 6 um of white noise
 (about what the Philtec probe gives at 2 mm), and fitted with the setup's ``fit.free``
 parameters plus the initial state and the offset, from the decay estimate (a damped-sinusoid
-fit) -- the whole 6 s, not trimmed to where the decay sinks into the noise as ``fit_run``
+fit) -- the whole 6 s, not trimmed to where the decay sinks into the noise as ``fl.fit_engine``
 does. Printed: wall and CPU time (the machine is shared: CPU time is the steadier number), simulations,
 R^2 and each parameter against its true value in standard errors.
 """

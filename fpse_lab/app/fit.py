@@ -399,6 +399,24 @@ def fit_engine(run, result, setup=None, channels: Sequence[str] | None = None,
     ------
     UserError
         No setup, a channel that is not a displacement, or no free decay to fit.
+
+    Examples
+    --------
+    A decay made by config2's engine itself, and a stand-in for the identify result:
+
+    >>> import numpy as np, fpse_lab as fl
+    >>> from types import SimpleNamespace as NS
+    >>> from fpse_lab.analysis.channel import ArrayChannel
+    >>> from fpse_lab.model import engine
+    >>> from fpse_lab.setupfile import load_setup
+    >>> setup, text = load_setup("configs/config2.yaml")
+    >>> t = np.arange(1200) / 400.0
+    >>> x = engine.simulate(engine.engine_params(setup.engine), t, (0.0, 0.0, 2e-3, 0.0))[2]
+    >>> run = NS(channels={"x_p": ArrayChannel("x_p", "m", 400.0, x)}, events=[], setup_text=text)
+    >>> decay = NS(t_start_s=0.0, t_end_s=3.0, fn_hz=5.6, zeta=0.21)
+    >>> fit = fl.fit_engine(run, NS(channels={"x_p": NS(units="m", decays=[decay])}))
+    >>> round(fit.parameters["gas_stiffness_factor"].value, 4), fit.r2 > 0.9999
+    (0.295, True)
     """
     if isinstance(run, (str, Path)):
         from ..runs.source import open_source

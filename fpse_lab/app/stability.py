@@ -190,7 +190,7 @@ class _SetupEngine:
         self.setup = setup
         self.base = setup.engine.model_dump()
 
-    def params(self, sweep: Sweep | None = None, value: float | None = None) -> EngineParams:
+    def params(self, sweep: Sweep | None = None, value: float = 0.0) -> EngineParams:
         from pydantic import ValidationError
         if sweep is None:
             return engine.engine_params(self.setup.engine)
@@ -350,13 +350,13 @@ class HopfResult:
 
     parameter: str
     found: bool
-    reason: str | None = None  # why none was found
-    value: float | None = None
-    frequency_hz: float | None = None
-    mode: str | None = None
-    unstable: str | None = None  # "above" or "below" the value
-    growth_rate_slope: float | None = None
-    static_instability_there: bool | None = None
+    reason: str = ""  # why none was found
+    value: float = math.nan  # the fields up to static_instability_there are set when found
+    frequency_hz: float = math.nan
+    mode: str = ""
+    unstable: str = ""  # "above" or "below" the value
+    growth_rate_slope: float = math.nan
+    static_instability_there: bool = False
     temperature_difference_k: float | None = None  # hot-end scan only
     tec_max_k: float | None = None
     within_tec_limit: bool | None = None

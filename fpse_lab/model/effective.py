@@ -152,6 +152,7 @@ def try_leak(p: EngineParams, fn_t: float, zeta_t: float) -> Candidate:
         fn, z, stable = at(tau, f_l)
         cand = (abs(f_l) if f_l < 0 else 0.0, tau, f_l, fn, z, stable)
         best = cand if best is None or cand[0] < best[0] else best
+    assert best is not None  # fns crosses fn_t: it starts below it and ends at the sealed engine's, above
     _, tau, f_l, fn, z, stable = best
     wt = 2 * math.pi * fn_t * tau
     k_s = sealed_gas_stiffness(p)

@@ -86,9 +86,10 @@ def root_locus_panels_figure(
     nrows = int(np.ceil(n / ncols))
     fig, axes = _figure(nrows, ncols, size=(9, 3.6 * nrows))
     for ax, kp in zip(axes.ravel(), kp_values):
-        _draw_locus(ax, "fl", values, kp, 0.0, coefficients)
+        sc = _draw_locus(ax, "fl", values, kp, 0.0, coefficients)
     for ax in axes.ravel()[n:]:
         ax.set_visible(False)
+    fig.colorbar(sc, ax=axes.ravel()[:n].tolist(), label="fl (load)")
     caption(fig, "Root loci, fl from -1 to 0 (eq. 3.9)")
     return fig
 

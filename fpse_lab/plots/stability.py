@@ -112,7 +112,7 @@ def stability_figure(result: StabilityResult) -> Figure:
     if p.f_l > 0:
         _vline(axes[1], p.f_l, f"setup load damping ({p.f_l:.3g} N s/m)", color="0.4", ls=":")
     lin = result.hopf.get("linear_damping")
-    if lin is not None and lin.found:
+    if lin is not None and lin.found and math.isfinite(lin.value):
         _vline(axes[1], lin.value, f"Hopf point: self-oscillates {lin.unstable} {lin.value:.2g} N s/m",
                color="k", ls="-.", lw=0.9)
     axes[1, 0].set_title(f"load damping at the setup's hot end ({p.t_h - CELSIUS:.0f} °C)", fontsize="medium")

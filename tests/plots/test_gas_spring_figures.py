@@ -25,3 +25,10 @@ def test_amplitude_map_figure_has_two_panels_with_the_hopf_line():
     for a in panels:
         assert a.get_xlabel() == "kc (cubic spring)" and a.get_ylabel() == "kp (linear spring)"
         assert any("Hopf kp = 0.264" in t.get_text() for t in a.get_legend().get_texts())
+
+
+def test_root_locus_panels_have_a_shared_colour_scale():
+    fig = plots.root_locus_panels_figure(kp_values=(0.2, 0.6), values=np.linspace(-1, 0, 11))
+    panels = [a for a in fig.axes if a.get_xlabel() == "Re λ"]
+    assert [a.get_title() for a in panels] == ["kp = 0.2", "kp = 0.6: no crossing"]
+    assert any(a.get_ylabel() == "fl (load)" for a in fig.axes)  # the colorbar

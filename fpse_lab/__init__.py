@@ -24,11 +24,18 @@ _PUBLIC: dict[str, str] = {
     "tec_off": "fpse_lab.app.tec",
     "tec_list": "fpse_lab.app.tec",
     "TecReading": "fpse_lab.app.tec",
+    "stability": "fpse_lab.app.stability",
+    "Sweep": "fpse_lab.app.stability",
+    "StabilityResult": "fpse_lab.app.stability",
+    "fit_engine": "fpse_lab.app.fit",
+    "EngineFit": "fpse_lab.app.fit",
 }
 
 if TYPE_CHECKING:  # the static view of the lazy names, for type checkers and IDEs
     from fpse_lab.app.tec import TecReading, tec_list, tec_off, tec_read, tec_set
     from fpse_lab.errors import UserError
+    from fpse_lab.app.fit import EngineFit, fit_engine
+    from fpse_lab.app.stability import StabilityResult, Sweep, stability
 
 __all__ = ["__version__", "plots", *_PUBLIC]
 

@@ -258,6 +258,18 @@ class StructuredFit:
         return float(self.theta[2 * st.n_modes]), math.sqrt(max(self.cov[j, j], 0.0))
 
 
+def linear_amplitudes(t: np.ndarray, x: np.ndarray, rates: Sequence[tuple[float, float]]) -> np.ndarray:
+    """Offset and amplitudes that best fit ``x`` for fixed (sigma, omega) pairs, as the ``p`` of
+    ``pack``: the linear half of the model (``Terms.basis`` with an offset baseline) solved alone."""
+    theta = np.array([v for pair in rates for v in pair], dtype=float)
+    basis = Terms(np.asarray(t, dtype=float), theta, Structure(baseline_order=0, n_modes=len(rates))).basis()
+    coef = np.linalg.lstsq(basis, x, rcond=None)[0]
+    p = [coef[0]]
+    for i, (s, w) in enumerate(rates):
+        p += [coef[1 + 2 * i], coef[2 + 2 * i], s, w]
+    return np.array(p)
+
+
 def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=None,
                   max_nfev: int = MAX_NFEV) -> StructuredFit:
     """Generalised least squares of structure ``st`` by variable projection (Golub & Pereyra,

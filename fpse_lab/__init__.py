@@ -19,10 +19,16 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 #: public name -> module that defines it (filled in as the application layer grows)
 _PUBLIC: dict[str, str] = {
     "UserError": "fpse_lab.errors",
+    "identify": "fpse_lab.app.identify",
+    "open_run": "fpse_lab.app.runs",
+    "summary": "fpse_lab.app.summary",
 }
 
 if TYPE_CHECKING:  # the static view of the lazy names, for type checkers and IDEs
     from fpse_lab.errors import UserError
+    from fpse_lab.app.identify import identify
+    from fpse_lab.app.runs import open_run
+    from fpse_lab.app.summary import summary
 
 __all__ = ["__version__", "plots", *_PUBLIC]
 

@@ -35,3 +35,18 @@ def save_figure(fig: Figure, path: str | Path, option: str = "--plot") -> Path:
     except OSError as exc:
         raise UserError(f"{path}: cannot write the figure ({exc.strerror or exc})") from None
     return path
+
+
+def save_pages(figures, path: str | Path, option: str = "--plot") -> Path:
+    """Write ``figures`` as the pages of one PDF (one figure: ``save_figure``)."""
+    path = check_figure_path(path, option)
+    if len(figures) == 1 or path.suffix.lower() != ".pdf":
+        return save_figure(figures[0], path, option)
+    from matplotlib.backends.backend_pdf import PdfPages
+    try:
+        with PdfPages(path) as pdf:
+            for fig in figures:
+                pdf.savefig(fig)
+    except OSError as exc:
+        raise UserError(f"{path}: cannot write the figure ({exc.strerror or exc})") from None
+    return path

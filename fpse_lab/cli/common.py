@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 from typing import Any, NoReturn
 
 from ..jsonio import dumps
@@ -35,3 +36,13 @@ def positive(text: str) -> float:
 def print_json(obj: Any) -> None:
     """``obj`` (a result's ``to_dict()`` or plain values) as strict, indented JSON on stdout."""
     sys.stdout.write(dumps(obj, indent=2) + "\n")
+
+
+def add_conversion_options(p: argparse.ArgumentParser) -> None:
+    """--calibration FILE | --sensitivity V_PER_M: voltage channels to displacement."""
+    conv = p.add_mutually_exclusive_group()
+    conv.add_argument("--calibration", type=Path, metavar="FILE",
+                      help="convert voltage channels to displacement with this Philtec calibration sheet "
+                           "(a two-column gap,volts CSV or a setup file)")
+    conv.add_argument("--sensitivity", type=positive, metavar="V_PER_M",
+                      help="convert voltage channels to displacement: x = volts / V_PER_M")

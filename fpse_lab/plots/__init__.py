@@ -8,3 +8,6 @@ and check it has its parts (axes labels, panels, lines).
 Figures are drawn with the Agg backend through ``matplotlib.figure.Figure`` (no pyplot, no
 global state), so plotting works on a machine without a display and in threads.
 """
+
+from .identify import identify_report  # noqa: E402,F401  (fl.plots.identify_report)
+from .summary import summary_figure  # noqa: E402,F401  (fl.plots.summary_figure)

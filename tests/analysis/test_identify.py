@@ -140,13 +140,8 @@ def test_displacement_channels_by_units():
     assert set(displacement_channels({"a": _channel([0.0], "V"), "b": _channel([0.0], "")})) == {"a", "b"}
 
 
-def test_text_and_report(make, rng, tmp_path):
+def test_text(make, rng):
     _, x = make.pluck_train(FS, 8.0, [1.0], 0.05, 4.0, 0.5, 1.0, 1e-3, rng)
-    chans = {"x_p": _channel(x)}
-    result = identify(chans, source="run.csv")
+    result = identify({"x_p": _channel(x)}, source="run.csv")
     text = format_text(result)
     assert "x_p [mm]: regime decay" in text and "least_squares" in text and "why:" in text
-    from fpse_lab.analysis.report import plot_report
-
-    plot_report(result, chans, tmp_path / "report.png")
-    assert (tmp_path / "report.png").stat().st_size > 10_000

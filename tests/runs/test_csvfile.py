@@ -1,4 +1,5 @@
-"""Oscilloscope CSV exports: channels, units, sample rate, and every bad file as a UserError."""
+"""CSV exports: the generic form (channels, units, sample rate) and every bad file as a UserError
+naming the file, row and column."""
 
 import numpy as np
 import pytest
@@ -27,6 +28,7 @@ def test_channels_units_rate_and_start(tmp_path):
     assert x.t0_s == pytest.approx(-0.01)
     assert x.read(0, 3) == pytest.approx([0.0, np.sin(0.2), np.sin(0.4)], abs=1e-6)
     assert run.events == [] and run.source.endswith("scope.csv")
+    assert run.format.startswith("CSV (header row")
 
 
 def test_empty_and_nan_cells_are_holes(tmp_path):
@@ -38,17 +40,39 @@ def test_empty_and_nan_cells_are_holes(tmp_path):
     assert np.flatnonzero(np.isnan(x)).tolist() == [4, 5]
 
 
+@pytest.mark.parametrize("header, factor", [("time [ms]", 1e-3), ("Time (us)", 1e-6), ("t_ns", 1e-9), ("time", 1.0)])
+def test_time_units_are_converted_to_seconds(tmp_path, header, factor):
+    text = f"{header},x [mm]\n" + "\n".join(f"{i * 2},{i % 3}" for i in range(20)) + "\n"
+    run = read_csv(_write(tmp_path, text))
+    assert run.channels["x"].sample_rate_hz == pytest.approx(1 / (2 * factor))
+
+
+def test_semicolon_tab_and_decimal_comma(tmp_path):
+    rows = [f"{i * 0.001:.3f};{0.5 + i / 100:.4f};{i * 10}" for i in range(20)]
+    text = "Zeit [s];x [mV];n\n" + "\n".join(r.replace(".", ",") for r in rows) + "\n"
+    run = read_csv(_write(tmp_path, text))
+    assert "delimiter ';'" in run.format and "decimal comma" in run.format
+    assert run.channels["x"].units == "V" and run.channels["x"].read(0, 2) == pytest.approx([5e-4, 5.1e-4])
+    assert run.channels["x"].sample_rate_hz == pytest.approx(1000.0)
+    tab = read_csv(_write(tmp_path, "time\tx\n" + "\n".join(f"{i}\t{i * 2}" for i in range(5)), "t.tsv"))
+    assert "tab" in tab.format and tab.channels["x"].read().tolist() == [0, 2, 4, 6, 8]
+
+
 @pytest.mark.parametrize("text, message", [
     ("", "empty"),
     ("time [s],x_p [mm]\n", "0 data row"),
     ("time [s],x_p [mm]\n0.0,1.0\n", "1 data row"),
-    ("time [s],x_p [mm]\n0.000,1.0\n0.001,abc\n0.002,1.0\n", "row 3, column 'x_p \\[mm\\]': 'abc' is not a number"),
+    ("time [s],x_p [mm]\n0.000,1.0\n0.001,abc\n0.002,1.0\n", "row 3, column 'x_p': 'abc' is not a number"),
     ("time [s],x_p [mm]\n0.000,1.0\n0.002,1.0\n0.001,1.0\n", "row 4: time 0.001 s does not increase"),
     ("time [s],x_p [mm]\n0.000,1\n0.001,1\n0.002,1\n0.004,1\n0.005,1\n", "row 5: time step 0.002 s differs"),
-    ("time [ms],x_p [mm]\n0,1\n1,1\n2,1\n", "must be in seconds"),
+    ("time [s],x_p [mm]\n0.000,1\n,1\n0.002,1\n", "row 3, column 'time': time '' is not a finite number"),
+    ("time [fortnights],x_p [mm]\n0,1\n1,1\n2,1\n", "'fortnights' is not a unit of time"),
     ("time [s]\n0\n1\n", "need time and at least one channel"),
     ("time [s],x,x\n0,1,1\n1,1,1\n", "appears twice"),
     ("time [s],x_p\n0,1\n1,2,3\n", "row 3: 3 columns"),
+    ("0.0,1.0\n0.001,2.0\n", "holds numbers, not column names"),
+    ("LECROYWR6100,1,Waveform\nSegments,4,SegmentSize,2\nTime,Ampl\n0,1\n1,2\n", "4 segments"),
+    ("X,CH1,Start,Increment,\nSequence,Volt,0,0\n0,1,\n1,2,\n", "Start/Increment"),
 ])
 def test_bad_files_name_file_row_and_value(tmp_path, text, message):
     path = _write(tmp_path, text)

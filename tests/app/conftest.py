@@ -1,0 +1,88 @@
+"""Runs for the application tests: a short config2 recording and a synthetic temperature sweep."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).parents[2]
+CONFIG2 = ROOT / "configs" / "config2.yaml"
+
+# The sweep's truth: zeta falls linearly with the hot end and would reach zero at ONSET_C.
+FN_HZ, FS_HZ, ONSET_C, SLOPE = 5.6, 500.0, 357.0, -7e-4  # zeta(T) = SLOPE * (T - ONSET_C)
+STEPS_C = (100.0, 150.0, 200.0, 250.0, 300.0)
+PLUCKS, DECAY_S, SETTLE_S = 2, 2.5, 1.0
+
+
+def true_zeta(t_c: float) -> float:
+    return SLOPE * (t_c - ONSET_C)
+
+
+@pytest.fixture(scope="session")
+def config2_run(tmp_path_factory):
+    """4 s of config2 on the simulated rig (one pluck at 1 s), as `fpse-lab record` writes it."""
+    from fpse_lab.acquire.session import record_run
+    from fpse_lab.setupfile import load_setup
+
+    setup, text = load_setup(CONFIG2)
+    path = tmp_path_factory.mktemp("config2") / "config2.h5"
+    assert record_run(setup, text, str(CONFIG2), path, 4.0, pace=False)[0] == "complete"
+    return path
+
+
+def write_sweep(path: Path, events: bool = True, seed: int = 7) -> Path:
+    """A sweep run file as the acquisition writes one: at each temperature step the TEC settles
+    (a ``sweep_point`` event when stable), then PLUCKS free decays of a 5.6 Hz piston whose zeta
+    is ``true_zeta(T)``; the TEC stream polls the hot end at 2 Hz with 0.05 °C noise."""
+    from fpse_lab.runs.writer import RunWriter
+
+    rng = np.random.default_rng(seed)
+    wn = 2 * math.pi * FN_HZ
+    x_parts, t_parts, tec_t, tec_v, docs_events = [], [], [], [], []
+    t_now = 0.0
+    for i, temp in enumerate(STEPS_C):
+        n = int(SETTLE_S * FS_HZ)
+        t_parts.append(t_now + np.arange(n) / FS_HZ)
+        x_parts.append(np.zeros(n))
+        if events:
+            docs_events.append({"kind": "event", "time_s": t_now + 0.5, "event": "sweep_point",
+                                "detail": {"index": i, "setpoint_c": temp, "plucks": PLUCKS}})
+        t_now += SETTLE_S
+        zeta = true_zeta(temp)
+        s, wd = zeta * wn, wn * math.sqrt(1 - zeta**2)
+        for _ in range(PLUCKS):
+            n = int(DECAY_S * FS_HZ)
+            tt = np.arange(n) / FS_HZ
+            t_parts.append(t_now + tt)
+            x_parts.append(2e-3 * np.exp(-s * tt) * (np.cos(wd * tt) + s / wd * np.sin(wd * tt)))
+            docs_events.append({"kind": "event", "time_s": t_now, "event": "pluck", "detail": {"amplitude_m": 2e-3}})
+            t_now += DECAY_S
+        k = np.arange(int((SETTLE_S + PLUCKS * DECAY_S) * 2))
+        tec_t.append(t_now - SETTLE_S - PLUCKS * DECAY_S + 0.25 + k / 2)
+        tec_v.append(temp + 0.05 * rng.standard_normal(k.size))
+    t = np.concatenate(t_parts)
+    x = np.concatenate(x_parts) + 5e-6 * rng.standard_normal(t.size)
+    setup_text = CONFIG2.read_text()
+    with RunWriter(path) as w:
+        w({"kind": "start", "time": "2026-01-01T00:00:00+00:00", "setup_name": "config2", "setup_text": setup_text,
+           "setup_path": str(CONFIG2), "software_version": "test", "metadata": {}})
+        f64 = "float64"
+        w({"kind": "descriptor", "streams": {
+            "channels": {"sample_rate_hz": FS_HZ, "attrs": {},
+                         "fields": {"x_p": {"units": "m", "dtype": f64, "description": "piston"}}},
+            "tec": {"sample_rate_hz": None, "attrs": {},
+                    "fields": {"temperature_c": {"units": "degC", "dtype": f64, "description": "hot end"}}}}})
+        w({"kind": "block", "stream": "channels", "time": t, "data": {"x_p": x}})
+        w({"kind": "block", "stream": "tec", "time": np.concatenate(tec_t), "data": {"temperature_c": np.concatenate(tec_v)}})
+        for e in docs_events:
+            w(e)
+        w({"kind": "stop", "time": "2026-01-01T00:01:00+00:00", "status": "complete", "reason": ""})
+    return path
+
+
+@pytest.fixture(scope="session")
+def sweep_run(tmp_path_factory):
+    return write_sweep(tmp_path_factory.mktemp("sweep") / "sweep.h5")

@@ -83,7 +83,7 @@ def fieller_interval(trend: Trend, level: float = LEVEL) -> tuple[float | None, 
         return None, None, False
     disc = max(B * B - 4 * A * C, 0.0)
     r = math.sqrt(disc)
-    return (-B - r) / (2 * A), (-B + r) / (2 * A), True
+    return float((-B - r) / (2 * A)), float((-B + r) / (2 * A)), True
 
 
 def measured_onset(t, zeta, se, self_oscillating_c=(), level: float = LEVEL) -> Onset:
@@ -104,7 +104,7 @@ def measured_onset(t, zeta, se, self_oscillating_c=(), level: float = LEVEL) -> 
                    + f", {pct} Fieller interval")
         low, high, bounded = fieller_interval(trend, level)
         if bounded and trend.slope < 0:
-            t0 = -trend.intercept / trend.slope
+            t0 = float(-trend.intercept / trend.slope)
             top = max(float(t.max()), lc[0] if lc else -math.inf)
             reached = bool(t0 <= top or lc)
             if reached:

@@ -63,12 +63,12 @@ def _channel(ch: ChannelResult) -> list[str]:
                    + (f"; modes {modes}" if modes else ""))
     if ch.segments:
         out.append(f"  {'#':>3} {'start [s]':>10} {'end [s]':>10}  {'regime':<12}{'hot end [°C]':>14}"
-                   f"{'zeta':>22}{'fn [Hz]':>22}  method")
+                   f"{'zeta':>26}{'fn [Hz]':>26}  method")
         for seg in ch.segments:
             sd = seg.decay
             if sd:
                 out.append(f"  {seg.index:>3} {sd.t_start_s:>10.4f} {sd.t_end_s:>10.4f}  {seg.regime:<12}"
-                           f"{_hot(sd):>14}{pm(sd.zeta, sd.zeta_stderr):>22}{pm(sd.fn_hz, sd.fn_stderr_hz):>22}"
+                           f"{_hot(sd):>14}{pm(sd.zeta, sd.zeta_stderr):>26}{pm(sd.fn_hz, sd.fn_stderr_hz):>26}"
                            f"  {sd.method}")
             else:
                 if seg.error:
@@ -81,7 +81,27 @@ def _channel(ch: ChannelResult) -> list[str]:
                     extra = ""
                 out.append(f"  {seg.index:>3} {seg.start_s:>10.4f} {seg.stop_s:>10.4f}  {seg.regime:<12}"
                            f"{'':>14}  {extra}")
+    if len(ch.decays) > 1:
+        out += _no_backbone(ch)
     return out
+
+
+def _no_backbone(ch: ChannelResult) -> list[str]:
+    """Why decays have no Hilbert backbone (panel left out of the figure), grouped by reason."""
+    reasons: dict[str, list[str]] = {}
+    for d in ch.decays:
+        h = d.methods.get("hilbert")
+        if h is None:
+            continue
+        if h.error:
+            why = h.error
+        elif not (h.data.get("backbone") or {}).get("amplitude"):
+            why = "the usable envelope fills no amplitude bin of a full period"
+        else:
+            continue
+        reasons.setdefault(why, []).append(str(d.segment))
+    return [f"  no Hilbert backbone for segment{'s' if len(v) > 1 else ''} {', '.join(v)}: {why}"
+            for why, v in reasons.items()]
 
 
 def _hot(d: Decay, prefix: str = "") -> str:
@@ -99,4 +119,7 @@ def _methods(d: Decay) -> list[str]:
         else:
             out.append(f"  {name:<{METHOD_WIDTH}}{pm(m.zeta, m.zeta_stderr):>24}{pm(m.fn_hz, m.fn_stderr_hz):>24}"
                        f"{pm(m.fd_hz, m.fd_stderr_hz):>24}")
+            if name == "hilbert" and "backbone" in m.data and not (m.data["backbone"] or {}).get("amplitude"):
+                out.append(f"  {'':<{METHOD_WIDTH}}  (no backbone against amplitude: the usable envelope, "
+                           f"{num(m.data.get('usable_s'), 3)} s, fills no amplitude bin of a full period)")
     return out

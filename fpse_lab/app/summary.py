@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
@@ -124,7 +125,12 @@ def _results(inputs, calibration, sensitivity) -> tuple[list, list[str], list]:
     out, errors, setups, paths = [], [], [], []
     for item in inputs:
         if isinstance(item, IdentifyResult):
-            out.append((item, _sweep_events_of(item.source)))
+            sweep = []
+            if item.source and Path(item.source).is_file():  # its run's events and setup
+                with open_run(item.source) as run:
+                    sweep = _sweep(run.events)
+                    _add_setup(setups, run)
+            out.append((item, sweep))
         elif isinstance(item, Run):
             out.append((identify(item, calibration=calibration, sensitivity_v_per_m=sensitivity),
                         _sweep(item.events)))
@@ -153,13 +159,6 @@ def _add_setup(setups: list, run: Run) -> None:
 
 def _sweep(events) -> list:
     return sorted((e for e in events if e.kind == SWEEP_EVENT), key=lambda e: e.time_s)
-
-
-def _sweep_events_of(source: str) -> list:
-    if not source:
-        return []
-    with open_run(source) as run:
-        return _sweep(run.events)
 
 
 def _rows(result: IdentifyResult) -> list[dict]:

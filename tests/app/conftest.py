@@ -13,8 +13,21 @@ CONFIG2 = ROOT / "configs" / "config2.yaml"
 
 # The sweep's truth: zeta falls linearly with the hot end and would reach zero at ONSET_C.
 FN_HZ, FS_HZ, ONSET_C, SLOPE = 5.6, 500.0, 357.0, -7e-4  # zeta(T) = SLOPE * (T - ONSET_C)
-STEPS_C = (100.0, 150.0, 200.0, 250.0, 300.0)
-PLUCKS, DECAY_S, SETTLE_S = 2, 2.5, 1.0
+STEPS_C = (100.0, 170.0, 240.0, 310.0)
+PLUCKS, DECAY_S, SETTLE_S = 2, 1.2, 0.8
+
+
+@pytest.fixture
+def cli(capsys):
+    """``cli("identify", path, ...)`` -> (exit code, stdout, stderr) of the command line."""
+    from fpse_lab.cli import main
+
+    def run(*args):
+        code = main([str(a) for a in args])
+        out, err = capsys.readouterr()
+        return code, out, err
+
+    return run
 
 
 def true_zeta(t_c: float) -> float:
@@ -86,3 +99,10 @@ def write_sweep(path: Path, events: bool = True, seed: int = 7) -> Path:
 @pytest.fixture(scope="session")
 def sweep_run(tmp_path_factory):
     return write_sweep(tmp_path_factory.mktemp("sweep") / "sweep.h5")
+
+
+@pytest.fixture(scope="session")
+def sweep_result(sweep_run):
+    import fpse_lab as fl
+
+    return fl.identify(sweep_run)

@@ -204,7 +204,7 @@ def _add_hot_end(ch: dict, hot_end: HotEnd | None) -> None:
         d["hot_end_c"], d["hot_end_spread_c"] = hot_end.during(spans) if hot_end else (None, None)
 
 
-def _window(d: Mapping) -> tuple[float | None, float | None]:
+def _window(d: dict) -> tuple[float | None, float | None]:
     """Where a decay is active: from its release to where its envelope sinks to twice the noise
     (the analysed record often runs on through the rest that follows). Stored as ``active_s``."""
     start = d.get("start_s")

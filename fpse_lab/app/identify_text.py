@@ -24,7 +24,7 @@ def format_result(result: IdentifyResult) -> str:
         lines += _channel(ch)
     if result.fit:
         from ..analysis.fit import format_text as format_fit
-        lines += ["", format_fit(result.fit)]
+        lines += ["", format_fit(dict(result.fit))]
     if result.stored:
         lines += ["", f"stored: {result.stored} (in {result.source})"]
     return "\n".join(lines)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -24,7 +24,7 @@ from ..errors import UserError
 class ConvertedChannel:
     """A channel whose samples are ``convert(source.read(...))``, in metres."""
 
-    source: object  # the voltage channel
+    source: Any  # the voltage channel
     convert: Callable[[np.ndarray], np.ndarray]
     how: str  # said in the output: "sensitivity 2000 V/m", "Philtec calibration cal.csv (far side)"
     units: str = "m"
@@ -56,6 +56,7 @@ def sensitivity_converter(v_per_m: float) -> tuple[Callable, str]:
 
 def calibration_converter(calibration) -> tuple[Callable, str]:
     """From a ``PhiltecCalibration`` or the path of a calibration sheet (see ``load_calibration``)."""
+    cal: Any
     if isinstance(calibration, (str, Path)):
         cal, where = load_calibration(calibration)
     else:
@@ -103,7 +104,10 @@ def _table(text: str, path: Path) -> tuple[np.ndarray, np.ndarray, str]:
     import re
 
     rows = [[c.strip() for c in r] for r in csv.reader(text.splitlines()) if any(c.strip() for c in r)]
-    side, scale, gaps, volts = None, 1.0, [], []
+    side: str | None = None
+    scale = 1.0
+    gaps: list[float] = []
+    volts: list[float] = []
     for i, row in enumerate(rows, start=1):
         if row[0].lower() == "side":
             side = row[1].lower() if len(row) > 1 else ""
@@ -124,13 +128,13 @@ def _table(text: str, path: Path) -> tuple[np.ndarray, np.ndarray, str]:
         volts.append(v)
     if len(gaps) < 4:
         raise UserError(f"{path}: {len(gaps)} calibration points; a sheet needs at least 4 (gap, volts) rows")
-    g, v = np.array(gaps), np.array(volts)
+    g_m, v_v = np.array(gaps), np.array(volts)
     if side is None:
-        d = np.diff(v)
+        d = np.diff(v_v)
         side = "near" if (d > 0).all() else "far" if (d < 0).all() else ""
         if not side:
             raise UserError(f"{path}: the sheet has both sides of the probe's peak; add a row 'side,near' or "
                             f"'side,far' for the side the probe works on")
     if side not in ("near", "far"):
         raise UserError(f"{path}: side {side!r} must be 'near' or 'far'")
-    return g, v, side
+    return g_m, v_v, side

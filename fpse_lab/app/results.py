@@ -25,9 +25,9 @@ class _FromDict:
         return copy.deepcopy(dict(self.data))
 
     @classmethod
-    def from_dict(cls, d: Mapping, **given):
-        names = [f.name for f in fields(cls) if f.name != "data" and f.name not in given]
-        return cls(**given, **{n: d.get(n) for n in names}, data=d)
+    def _build(cls, d: Mapping, **given: Any) -> Any:
+        names = [f.name for f in fields(cls) if f.name != "data" and f.name not in given]  # type: ignore[arg-type]
+        return cls(**given, **{n: d.get(n) for n in names}, data=d)  # type: ignore[call-arg]
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,6 +49,10 @@ class MethodEstimate(_Estimate):
     name: str
     error: str | None
     data: Mapping[str, Any] = field(repr=False)
+
+    @classmethod
+    def from_dict(cls, d: Mapping, name: str) -> MethodEstimate:
+        return cls._build(d, name=name)
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,8 +78,8 @@ class Decay(_Estimate):
         start, duration = d.get("start_s"), d.get("duration_s")
         t_end = start + duration if start is not None and duration is not None else None
         methods = MappingProxyType({k: MethodEstimate.from_dict(v, name=k) for k, v in (d.get("methods") or {}).items()})
-        return super().from_dict(d, t_start_s=start, t_end_s=t_end, regime=regime, methods=methods,
-                                 n_decays=int(d.get("n_decays") or 1))
+        return cls._build(d, t_start_s=start, t_end_s=t_end, regime=regime, methods=methods,
+                          n_decays=int(d.get("n_decays") or 1))
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,6 +97,10 @@ class Oscillation(_FromDict):
     segment: int | None
     data: Mapping[str, Any] = field(repr=False)
 
+    @classmethod
+    def from_dict(cls, d: Mapping) -> Oscillation:
+        return cls._build(d)
+
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,15 +113,19 @@ class Spectrum(_FromDict):
     segment: int | None
     data: Mapping[str, Any] = field(repr=False)
 
+    @classmethod
+    def from_dict(cls, d: Mapping) -> Spectrum:
+        return cls._build(d)
+
 
 @dataclass(frozen=True, eq=False)
 class Segment(_FromDict):
     """A stretch of one regime (``decay``, ``limit_cycle``, ``growing``) in a channel."""
 
-    index: int
-    regime: str
-    start_s: float
-    stop_s: float
+    index: int | None
+    regime: str | None
+    start_s: float | None
+    stop_s: float | None
     onset: str | None
     decay: Decay | None
     oscillation: Oscillation | None

@@ -14,7 +14,7 @@ import os
 import socket
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -133,6 +133,12 @@ class Run:
             return "dead"
         except PermissionError:
             return "recording"
+        try:  # a killed writer not yet reaped by its parent is a zombie: dead all the same
+            with open(f"/proc/{int(pid)}/stat") as f:
+                if f.read().rsplit(")", 1)[-1].split()[0] == "Z":
+                    return "dead"
+        except OSError:
+            pass
         return "recording"
 
     def close(self) -> None:
@@ -236,10 +242,3 @@ def expand_inputs(inputs) -> tuple[list[Path], list[str]]:
             if q not in files:
                 files.append(q)
     return files, problems
-
-
-def iter_runs(paths) -> Iterator[Run]:
-    """Open each path in turn (closing the previous one)."""
-    for path in paths:
-        with open_run(path) as run:
-            yield run

@@ -122,7 +122,10 @@ def model_onset_c(setup) -> tuple[float | None, str]:
 
 def _results(inputs, calibration, sensitivity) -> tuple[list, list[str], list]:
     """[(IdentifyResult, sweep_point events)], errors, setups (in input order)."""
-    out, errors, setups, paths = [], [], [], []
+    out: list = []
+    errors: list[str] = []
+    setups: list = []
+    paths: list[Path] = []
     for item in inputs:
         if isinstance(item, IdentifyResult):
             sweep = []

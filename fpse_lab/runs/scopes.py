@@ -131,7 +131,7 @@ def _layout_tektronix_block(rows, path) -> Layout | None:
     time_unit = (meta.get("Horizontal Units") or ["s"])[0]
     model = (meta.get("Model") or [""])[0]
     channels = tuple(Column(c, names[c], units[c - 1] if c - 1 < len(units) else "") for c in range(1, n))
-    notes = ()
+    notes: tuple[str, ...] = ()
     if n < len(names) and any(names[n:]):
         notes = (f"only the first group of columns ({', '.join(names[1:n])}) is read; "
                  f"the file has more after column {n + 1}",)
@@ -220,12 +220,13 @@ _PARENS = re.compile(r"^\((?P<u>[^)]*)\)$")
 def _layout_picoscope(rows, path) -> Layout | None:
     if len(rows) < 2 or len(rows[0]) < 2 or rows[0][0].lower() not in TIME_NAMES:
         return None
-    units = [_PARENS.match(c) for c in rows[1]]
-    if not all(units[: len(rows[0])]) or len(units) < len(rows[0]):
+    matches = [_PARENS.match(c) for c in rows[1]]
+    if len(matches) < len(rows[0]) or not all(matches[: len(rows[0])]):
         return None
+    units = [m.group("u") if m else "" for m in matches]
     head = rows[0]
-    channels = tuple(Column(c, head[c], units[c].group("u")) for c in range(1, len(head)) if head[c])
-    unit = units[0].group("u")
+    channels = tuple(Column(c, head[c], units[c]) for c in range(1, len(head)) if head[c])
+    unit = units[0]
     return Layout("PicoScope CSV export (units row in parentheses)", 2, channels, Column(0, head[0], unit),
                   time_scale=time_factor(unit, path, f"column '{head[0]}'"))
 
@@ -244,15 +245,15 @@ def _layout_generic(rows, path) -> Layout:
     if unit is None:  # time_s, t_ms
         m = re.match(r"^(?P<n>.*?)[_ ](?P<u>s|ms|us|µs|ns)$", name)
         unit = m.group("u") if m else ""
-    channels = []
-    for c, (n, u) in enumerate(cells[1:], start=1):
+    channels: list[Column] = []
+    for i, (n, u) in enumerate(cells[1:], start=1):
         if not n:
-            raise UserError(f"{path}: column {c + 1} of the header row has no name")
-        channels.append(Column(c, n, u or ""))
-    seen = [c.name for c in channels]
-    for c in channels:
-        if seen.count(c.name) > 1 or c.name == name:
-            raise UserError(f"{path}: column name '{c.name}' appears twice in the header row")
+            raise UserError(f"{path}: column {i + 1} of the header row has no name")
+        channels.append(Column(i, n, u or ""))
+    seen = [col.name for col in channels]
+    for col in channels:
+        if seen.count(col.name) > 1 or col.name == name:
+            raise UserError(f"{path}: column name '{col.name}' appears twice in the header row")
     return Layout("CSV (header row, time in the first column)", 1, tuple(channels), Column(0, name, unit),
                   time_scale=time_factor(unit, path, f"the time column '{head[0]}'"))
 

@@ -115,6 +115,9 @@ def _identify_run(run: Run, calibration, sensitivity, fit, fit_setup, max_modes,
     source = str(run.path) if source is None else source
     channels, notes = _converted(run.channels, calibration, sensitivity)
     chosen = {n: c for n, c in displacement_channels(channels).items()}
+    if not chosen and run.hot_end is not None:
+        raise UserError(f"{source or 'input'}: no channel to identify (only the hot-end temperature, "
+                        f"{run.hot_end.source})")
     if not chosen or all(len(c) == 0 for c in chosen.values()):
         status = f" (status {run.status})" if run.status else ""
         raise UserError(f"{source or 'input'}: no data: the {'run' if run.is_run_file else 'file'} holds no samples"

@@ -21,7 +21,8 @@ def add_parser(sub) -> None:
                                    "give every run file and CSV export in them.")
     p.add_argument("inputs", nargs="+", metavar="INPUT", help="run file, CSV export, folder or glob pattern")
     p.add_argument("--json", action="store_true",
-                   help="print the result as JSON (a list of results, each with its 'source', for several files)")
+                   help="print the result as JSON (for several files a list, one entry per file with its 'source'; "
+                        "a file that could not be read has an 'error')")
     p.add_argument("--plot", type=Path, metavar="PATH",
                    help="write the report figure (.png, .pdf, .svg); with several files, one per file "
                         "(PATH-<run name>.png)")
@@ -43,12 +44,14 @@ def cmd_identify(args) -> int:
     files, problems = expand_inputs(args.inputs)
     several = len(args.inputs) > 1 or len(files) != 1 or Path(args.inputs[0]).is_dir()
     results, errors = [], list(problems)
+    failed_files = [{"source": line.split(": ", 1)[0], "error": line} for line in problems]
     for path in files:
         try:
             result = identify(path, store=not args.no_store, calibration=args.calibration,
                               sensitivity_v_per_m=args.sensitivity, fit=args.fit, fit_setup=args.setup)
         except UserError as exc:
             errors.append(str(exc))
+            failed_files.append({"source": str(path), "error": str(exc)})
             continue
         errors += [f"{result.source}: {result.channels[n].error}" for n in result.failed]
         if args.plot is not None and len(result.failed) < len(result.channels):
@@ -60,8 +63,8 @@ def cmd_identify(args) -> int:
         print(f"error: {line}", file=sys.stderr)
     if not identified:
         return EXIT_USAGE
-    if args.json:
-        print_json([r.to_dict() for r in results] if several else results[0].to_dict())
+    if args.json:  # several inputs: one entry per file, a file that could not be read with its "error"
+        print_json([r.to_dict() for r in results] + failed_files if several else results[0].to_dict())
     else:
         print("\n\n".join(r.text() for r in results))
     return EXIT_FAILED if errors else EXIT_OK

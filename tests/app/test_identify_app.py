@@ -93,7 +93,9 @@ def test_many_files_folders_and_globs(config2_run, cli, tmp_path, monkeypatch):
     code, out, _ = cli("identify", folder / "rigol_ds1054z.csv", folder / "lecroy_wr6100.csv")
     assert code == 0 and out.count("source: ") == 2 and "Rigol DS1000Z CSV export" in out
     code, out, err = cli("identify", folder, "missing.h5", "--json")  # one bad input: the others printed
-    assert code == 1 and len(json.loads(out)) == 2 and err.strip() == "error: missing.h5: no such file"
+    entries = json.loads(out)
+    assert code == 1 and err.strip() == "error: missing.h5: no such file"
+    assert len(entries) == 3 and entries[-1] == {"source": "missing.h5", "error": "missing.h5: no such file"}
     code, _, err = cli("identify", "nothing-*.h5")
     assert code == 2 and err.strip() == "error: nothing-*.h5: no file matches"
 

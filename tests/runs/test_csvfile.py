@@ -3,6 +3,8 @@ naming the file, row and column."""
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from fpse_lab.errors import UserError
 from fpse_lab.runs.csvfile import read_csv
@@ -91,3 +93,22 @@ def test_binary_file(tmp_path):
     path.write_bytes(b"\x89HDF\r\n\x1a\n\xff\xfe\x00")
     with pytest.raises(UserError, match="not a text CSV file"):
         read_csv(path)
+
+
+_CELLS = st.one_of(st.sampled_from(["", "nan", "∞", "x", "1,5", "-0", "1e400", "Time", "(ms)", "t0 = 1s"]),
+                   st.floats(allow_nan=True, allow_infinity=True).map(repr), st.integers(-5, 5).map(str))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(rows=st.lists(st.lists(_CELLS, min_size=1, max_size=4), min_size=0, max_size=8),
+       delimiter=st.sampled_from([",", ";", "\t"]))
+def test_any_file_is_read_or_refused_in_one_line(tmp_path, rows, delimiter):
+    """Whatever the cells, read_csv returns channels or raises UserError naming the file."""
+    path = _write(tmp_path, "\n".join(delimiter.join(r) for r in rows) + "\n", "fuzz.csv")
+    try:
+        run = read_csv(path)
+    except UserError as exc:
+        assert str(path) in str(exc) and "\n" not in str(exc)
+        return
+    for ch in run.channels.values():
+        assert ch.sample_rate_hz > 0 and np.isfinite(ch.sample_rate_hz) and len(ch) >= 2

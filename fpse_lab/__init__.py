@@ -29,6 +29,9 @@ _PUBLIC: dict[str, str] = {
     "StabilityResult": "fpse_lab.app.stability",
     "fit_engine": "fpse_lab.app.fit",
     "EngineFit": "fpse_lab.app.fit",
+    "identify": "fpse_lab.app.identify",
+    "open_run": "fpse_lab.app.runs",
+    "summary": "fpse_lab.app.summary",
 }
 
 if TYPE_CHECKING:  # the static view of the lazy names, for type checkers and IDEs
@@ -36,6 +39,9 @@ if TYPE_CHECKING:  # the static view of the lazy names, for type checkers and ID
     from fpse_lab.errors import UserError
     from fpse_lab.app.fit import EngineFit, fit_engine
     from fpse_lab.app.stability import StabilityResult, Sweep, stability
+    from fpse_lab.app.identify import identify
+    from fpse_lab.app.runs import open_run
+    from fpse_lab.app.summary import summary
 
 __all__ = ["__version__", "plots", *_PUBLIC]
 

@@ -23,6 +23,7 @@ Jacobian give the Cramer-Rao bound (crb.py).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -340,6 +341,10 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
     else:
         cov, kind = rss / dof * bread, "gls"
     residual = y - terms.basis() @ beta
+    # The noise model's shape is the one given; its scale is what the residuals say.
+    s_e = math.sqrt(rss / dof) if dof > 0 else noise.innovation_std
+    if noise.innovation_std > 0 and math.isfinite(s_e):
+        noise = dataclasses.replace(noise, std=noise.std * s_e / noise.innovation_std, innovation_std=s_e)
     return StructuredFit(st, beta, theta, cov, noise, residual, rss, int(t.size), int(sol.nfev), kind, p_white,
                          (float(t[0]), float(t[-1])))
 

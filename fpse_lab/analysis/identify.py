@@ -340,8 +340,9 @@ def _identify_channel(name: str, ch: Channel, events: list, max_modes: int) -> d
         if active.size and active.max() > ON * env.floor:
             raise ChannelError(f"channel '{name}': the record ({n / fs:.3g} s) is too short for one period "
                                f"of its oscillation")
-        raise ChannelError(f"channel '{name}': no oscillation above the noise floor "
-                           f"({env.noise_std:.3g} {ch.units} rms)")
+        # A quiet channel is not a failure (a scope's spare input, a run before the pluck): regime "none".
+        channel_warnings.append(f"channel '{name}': no oscillation above the noise floor "
+                                f"({env.noise_std:.3g} {ch.units} rms)")
     rows, decays, analyses, errors = [], [], [], []
     for seg in segments:
         row = _segment_row(seg, fs, ch.t0_s)
@@ -371,7 +372,7 @@ def _identify_channel(name: str, ch: Channel, events: list, max_modes: int) -> d
         if r.get("decay"):
             r["decay"]["segment"] = i
             channel_warnings += [f"channel '{name}' segment {i}: {w}" for w in r["decay"]["warnings"]]
-    if len(errors) == len(segments):
+    if segments and len(errors) == len(segments):
         raise ChannelError(f"channel '{name}': no segment could be identified ({errors[0]})")
     decay = combine([r["decay"] for r in decays]) if decays else None
     if analyses:

@@ -9,5 +9,7 @@ Figures are drawn with the Agg backend through ``matplotlib.figure.Figure`` (no 
 global state), so plotting works on a machine without a display and in threads.
 """
 
-from .fit import fit_figure  # noqa: E402
-from .stability import stability_figure  # noqa: E402
+from .fit import fit_figure  # noqa: E402,F401  (fl.plots.fit_figure)
+from .stability import stability_figure  # noqa: E402,F401  (fl.plots.stability_figure)
+from .identify import identify_report  # noqa: E402,F401  (fl.plots.identify_report)
+from .summary import summary_figure  # noqa: E402,F401  (fl.plots.summary_figure)

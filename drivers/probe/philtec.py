@@ -41,7 +41,20 @@ _BISECTIONS = 60  # halves the bracketing interval below double precision
 #: a standoff where the chart's slope is below this fraction of the side's steepest slope is
 #: refused: near the optical peak the output hardly changes with gap (no sensitivity)
 MIN_SLOPE_FRACTION = 0.1
-_GAP_UNITS = {"gap_m": 1.0, "gap_mm": 1e-3, "gap_um": 1e-6}
+_GAP_UNITS = {"gap_m": 1.0, "gap_mm": 1e-3, "gap_um": 1e-6, "gap_mil": 25.4e-6}
+_HEADER = re.compile(r"^\s*(?P<name>[a-z]+)\s*(?:[\[(_]\s*(?P<unit>[^\])]*?)\s*[\])]?)?\s*$")
+
+
+def _column_name(cell: str) -> str:
+    """A header cell as a column key: ``gap_mm``, ``gap [mm]``, ``Gap (mm)`` -> ``gap_mm``;
+    ``volts``, ``volts [V]``, ``Volts (V)`` -> ``volts``."""
+    m = _HEADER.match(cell.strip().lower().replace("µm", "um"))
+    if not m:
+        return cell.strip().lower()
+    name, unit = m.group("name"), (m.group("unit") or "").strip()
+    if name == "gap":
+        return f"gap_{unit}" if unit else "gap"
+    return name if name == "volts" and unit in ("", "v") else f"{name}_{unit}" if unit else name
 
 
 class PhiltecCalibration:
@@ -122,19 +135,22 @@ class PhiltecCalibration:
         return cls(gap, volts, side)
 
     @classmethod
-    def from_csv(cls, path, side: str) -> PhiltecCalibration:
+    def from_csv(cls, path, side: str | None = None) -> PhiltecCalibration:
         """Read a calibration sheet from a CSV file.
 
-        The first non-comment row is the header: a gap column named ``gap_m``, ``gap_mm``
-        or ``gap_um`` (the unit) and a ``volts`` column, in either order; further columns
-        are ignored; lines starting with ``#`` and blank lines are skipped.
+        The first non-comment row is the header: a gap column named with its unit
+        (``gap_m``, ``gap_mm``, ``gap_um``, ``gap_mil``, or ``gap [mm]`` / ``Gap (mm)``) and a
+        ``volts`` column (``volts [V]``), in either order; further columns are ignored; lines
+        starting with ``#`` and blank lines are skipped. A row ``side,near`` or ``side,far``
+        may name the branch.
 
         Parameters
         ----------
         path : str or Path
             The CSV file.
-        side : {"near", "far"}
-            The branch the probe is operated on.
+        side : {"near", "far"}, optional
+            The branch the probe is operated on. Default: the sheet's ``side`` row, else the
+            side on which the whole table is monotonic (near: rising, far: falling).
 
         Returns
         -------
@@ -165,8 +181,12 @@ class PhiltecCalibration:
                 if row and any(cell.strip() for cell in row) and not row[0].lstrip().startswith("#")]
         if not rows:
             raise ConfigError(f"{path}: the calibration sheet is empty")
+        sheet_side = [row[1].strip().lower() for _, row in rows if row[0].strip().lower() == "side" and len(row) > 1]
+        rows = [(i, row) for i, row in rows if row[0].strip().lower() != "side"]
+        if not rows:
+            raise ConfigError(f"{path}: the calibration sheet has no table")
         line, header = rows[0]
-        names = [cell.strip().lower() for cell in header]
+        names = [_column_name(cell) for cell in header]
         gap_col = next((k for k, name in enumerate(names) if name in _GAP_UNITS), None)
         if gap_col is None or "volts" not in names:
             raise ConfigError(f"{path}: row {line}: the header must name a gap column "
@@ -183,6 +203,13 @@ class PhiltecCalibration:
                 raise ConfigError(f"{path}: row {line}: {row!r} is not finite")
             gap.append(g * scale)
             volts.append(v)
+        if side is None:
+            d = np.diff(volts)
+            side = (sheet_side[0] if sheet_side else "near" if d.size and (d > 0).all()
+                    else "far" if d.size and (d < 0).all() else None)
+            if side is None:
+                raise ConfigError(f"{path}: the sheet covers both sides of the probe's peak; add a row "
+                                  f"'side,near' or 'side,far' for the side the probe works on")
         try:
             return cls(gap, volts, side)
         except ConfigError as exc:

@@ -19,9 +19,17 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 #: public name -> module that defines it (filled in as the application layer grows)
 _PUBLIC: dict[str, str] = {
     "UserError": "fpse_lab.errors",
+    "load_setup": "fpse_lab.app.setups",
+    "Lab": "fpse_lab.app.lab",
+    "RunFailed": "fpse_lab.acquire.loop",
+    "NotStableError": "fpse_lab.acquire.tasks",
 }
 
 if TYPE_CHECKING:  # the static view of the lazy names, for type checkers and IDEs
+    from fpse_lab.acquire.loop import RunFailed
+    from fpse_lab.acquire.tasks import NotStableError
+    from fpse_lab.app.lab import Lab
+    from fpse_lab.app.setups import load_setup
     from fpse_lab.errors import UserError
 
 __all__ = ["__version__", "plots", *_PUBLIC]

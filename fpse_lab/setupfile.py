@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
 from .errors import UserError
 
@@ -209,7 +209,8 @@ class Thermal(Strict):
 
 
 class Sim(Strict):
-    seed: int = 0
+    seed: int | None = Field(0, description="noise seed of the simulated instruments; null: a fresh seed for every run "
+                                            "(the seed used is stored in the run's metadata)")
     plucks: list[Pluck] = [Pluck(time_s=1.0, amplitude_m=0.002)]
     noise_v_rms: NonNegative = Field(0.002, description="probe + DAQ noise, V rms")
     adc_range_v: tuple[float, float] = (-10.0, 10.0)
@@ -249,7 +250,60 @@ class WaitStep(Strict):
     seconds: Positive
 
 
-ProfileStep = Annotated[RampStep | SoakStep | PluckStep | WaitStep, Field(discriminator="step")]
+# Defaults of a temperature sweep (the `sweep` step, `fpse-lab sweep`, `Lab.sweep`); docs/run-file.md has the times they give.
+SWEEP_RATE_C_PER_MIN = 60.0
+SWEEP_SETTLE_WITHIN_C = 0.5
+SWEEP_SETTLE_FOR_S = 10.0
+SWEEP_TIMEOUT_S = 1800.0
+SWEEP_MAX_DECAY_S = 30.0
+
+
+def parse_temperatures(text: str) -> list[float]:
+    """Temperatures from ``"START:STOP:COUNT"`` (COUNT evenly spaced, both ends included) or ``"T1,T2,..."``, in C.
+
+    >>> parse_temperatures("100:315:6")
+    [100.0, 143.0, 186.0, 229.0, 272.0, 315.0]
+    """
+    text = str(text).strip()
+    try:
+        if ":" in text:
+            start, stop, count = text.split(":")
+            n = int(count)
+            a, b = float(start), float(stop)
+            if n < 1 or (n == 1 and a != b):
+                raise ValueError
+            values = [a] if n == 1 else [a + (b - a) * i / (n - 1) for i in range(n)]
+        else:
+            values = [float(part) for part in text.split(",")]
+    except ValueError:
+        raise ValueError(f"temperatures {text!r}: expected START:STOP:COUNT (e.g. 100:315:6, COUNT >= 2 or START = STOP) "
+                         f"or a list T1,T2,... in C") from None
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f"temperatures {text!r}: every temperature must be a finite number of C")
+    return [round(v, 6) for v in values]
+
+
+class SweepStep(Strict):
+    """A temperature sweep: at each temperature ramp, soak until stable, then pluck and record each decay."""
+
+    step: Literal["sweep"]
+    temperatures_c: list[float] = Field(min_length=1, description='hot-end temperatures, degC: a list, or "START:STOP:COUNT"')
+    plucks: Annotated[int, Field(ge=1, le=100)] = Field(3, description="plucks (decays recorded) at each temperature")
+    rate_c_per_min: Positive = Field(SWEEP_RATE_C_PER_MIN, description="ramp rate between temperatures, degC per minute")
+    settle_within_c: Positive = Field(SWEEP_SETTLE_WITHIN_C, description="stability band around each setpoint, degC")
+    settle_for_s: Positive = Field(SWEEP_SETTLE_FOR_S, description="how long the hot end must stay in the band, s")
+    timeout_s: Positive = Field(SWEEP_TIMEOUT_S, description="give up (the run fails) if a point is not stable by then, s")
+    amplitude_m: float = Field(0.002, description="piston displacement at release, m (simulated rig)")
+    hold_s: Positive = Field(0.3, description="how long the finger pushes before releasing, s")
+    max_decay_s: Positive = Field(SWEEP_MAX_DECAY_S, description="longest record of one decay, s (a decay that never dies out)")
+
+    @field_validator("temperatures_c", mode="before")
+    @classmethod
+    def _grammar(cls, value):
+        return parse_temperatures(value) if isinstance(value, str) else value
+
+
+ProfileStep = Annotated[RampStep | SoakStep | PluckStep | WaitStep | SweepStep, Field(discriminator="step")]
 
 
 FitParameter = Literal["linear_damping", "cubic_damping", "head_loss", "piston_magnet_strength",
@@ -273,6 +327,9 @@ class Setup(Strict):
     sim: Sim = Sim()
     fit: Fit = Fit()
     profile: list[ProfileStep] = Field([], description="setpoint profile; when given, the run lasts until it ends")
+    # The file a setup was loaded from, verbatim, and its path (fpse_lab.load_setup keeps them for the run file).
+    _source_text: str | None = PrivateAttr(None)
+    _source_path: str | None = PrivateAttr(None)
 
     @model_validator(mode="after")
     def _profile_within_limits(self):
@@ -280,6 +337,9 @@ class Setup(Strict):
         for i, step in enumerate(self.profile):
             if isinstance(step, RampStep) and not lim.min_c <= step.to_c <= lim.max_c:
                 raise ValueError(f"profile step {i}: ramp to_c {step.to_c} is outside tec limits [{lim.min_c}, {lim.max_c}]")
+            for t in step.temperatures_c if isinstance(step, SweepStep) else ():
+                if not lim.min_c <= t <= lim.max_c:
+                    raise ValueError(f"profile step {i}: sweep temperature {t} is outside tec limits [{lim.min_c}, {lim.max_c}]")
         return self
 
 

@@ -1,4 +1,9 @@
-"""Progress of a recording: a rich progress bar on a terminal, plain lines otherwise."""
+"""Progress of a recording: a rich progress bar on a terminal, plain lines otherwise.
+
+Both read ``elapsed 0:00:03, 0:00:07 left`` in the run's own time (simulated seconds with
+``--no-pace``), then the samples recorded and the hot-end temperature; when the end is not
+known (a soak, a sweep) the bar says what the run is doing instead of the time left.
+"""
 
 from __future__ import annotations
 
@@ -9,26 +14,39 @@ from typing import IO, Callable, Iterator
 from .loop import Progress
 
 
-def _temperature(p: Progress) -> str:
-    return "-" if p.temperature_c is None else f"{p.temperature_c:.1f} degC"
+def clock(seconds: float) -> str:
+    """``H:MM:SS`` of a duration."""
+    s = int(max(seconds, 0.0))
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+
+
+def describe(p: Progress) -> str:
+    """``elapsed 0:00:03, 0:00:07 left`` (or ``..., point 2/6 (143 C): soak``), samples and hot end."""
+    when = f"elapsed {clock(p.elapsed_s)}"
+    if p.left_s is not None:
+        when += f", {clock(p.left_s + 0.999)} left"  # rounded up: "0:00:00 left" only at the end
+    if p.activity and p.left_s is None:
+        when += f", {p.activity}"
+    hot = "-" if p.temperature_c is None else f"{p.temperature_c:.1f} degC"
+    return f"{when}, {p.samples} samples, hot end {hot}"
 
 
 @contextlib.contextmanager
 def progress_reporter(stream: IO[str], plain_every_s: float = 2.0) -> Iterator[Callable[[Progress], None]]:
-    """Yields a callable taking ``Progress``; draws a bar if ``stream`` is a terminal."""
+    """Yields a callable taking ``Progress``; draws a bar if ``stream`` is a terminal, else a line
+    every ``plain_every_s`` of wall time (and the first and last)."""
     if stream.isatty():
         from rich.console import Console
-        from rich.progress import BarColumn, Progress as Bar, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+        from rich.progress import BarColumn, Progress as Bar, TextColumn
 
-        bar = Bar(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), TextColumn("remaining"), TimeRemainingColumn(),
-                  TextColumn("{task.fields[samples]} samples"), TextColumn("hot end {task.fields[temp]}"),
+        bar = Bar(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[text]}"),
                   console=Console(file=stream), transient=False)
         with bar:
-            task = bar.add_task("record", total=None, samples=0, temp="-")
+            task = bar.add_task("record", total=None, text="")
 
             def update(p: Progress) -> None:
-                bar.update(task, total=p.duration_s, completed=p.elapsed_s, samples=p.samples, temp=_temperature(p),
-                           description=f"step {p.step}" if p.step else "record")
+                total = None if p.left_s is None else p.elapsed_s + p.left_s
+                bar.update(task, total=total, completed=p.elapsed_s, text=describe(p), description="record")
 
             yield update
         return
@@ -37,13 +55,9 @@ def progress_reporter(stream: IO[str], plain_every_s: float = 2.0) -> Iterator[C
 
     def line(p: Progress) -> None:
         now = time.monotonic()
-        end = p.duration_s is not None and p.elapsed_s >= p.duration_s
+        end = p.left_s is not None and p.left_s <= 0
         if now - last[0] >= plain_every_s or end:
             last[0] = now
-            if p.duration_s is None:
-                when = f"{p.elapsed_s:.1f} s, profile step {p.step}"
-            else:
-                when = f"{p.elapsed_s:.1f} / {p.duration_s:.1f} s, {max(p.duration_s - p.elapsed_s, 0):.1f} s remaining"
-            print(f"recording: {when}, {p.samples} samples, hot end {_temperature(p)}", file=stream, flush=True)
+            print(f"recording: {describe(p)}", file=stream, flush=True)
 
     yield line

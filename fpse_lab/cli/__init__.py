@@ -11,10 +11,10 @@ from __future__ import annotations
 import sys
 
 from ..errors import UserError
-from . import identify, record, recover, schema, stability
+from . import identify, record, recover, schema, stability, sweep
 from .common import EXIT_ABORTED, EXIT_FAILED, EXIT_USAGE, Parser  # noqa: F401  (the exit codes are API)
 
-COMMANDS = (record, recover, identify, stability, schema)  # each adds its subcommand(s), in help order
+COMMANDS = (record, recover, identify, stability, schema, sweep)  # each adds its subcommand(s), in help order
 
 
 def build_parser() -> Parser:

@@ -1,10 +1,10 @@
-"""``fpse-lab record`` and ``fpse-lab simulate``: drive a setup's rig into a new run file."""
+"""``fpse-lab record`` and ``fpse-lab simulate``: drive a setup's rig into a new run file (a ``Lab``)."""
 
 from __future__ import annotations
 
-import signal
+import argparse
+import math
 import sys
-from datetime import datetime, timezone
 from pathlib import Path
 
 from ..errors import UserError
@@ -15,68 +15,101 @@ def add_parser(sub) -> None:
     p = sub.add_parser("record", help="record a run from a setup (simulated rig by default)")
     p.add_argument("--setup", required=True, type=Path, help="setup file (YAML)")
     p.add_argument("--duration", type=positive, help="seconds to record (default: the setup's duration_s)")
-    p.add_argument("--output", type=Path, help="run file to create (must not exist; default: data/<name>-<UTC time>.h5)")
-    p.add_argument("--no-pace", action="store_true", help="run the simulated rig as fast as it can, not in real time")
+    add_run_arguments(p)
     p.set_defaults(func=cmd_record)
 
     p = sub.add_parser("simulate", help="simulate a setup's engine into a run file (no instruments)")
     p.add_argument("--setup", required=True, type=Path)
     p.add_argument("--duration", required=True, type=positive)
     p.add_argument("--output", required=True, type=Path)
+    p.add_argument("--seed", type=seed, help="noise seed (default: the setup's sim.seed)")
     p.set_defaults(func=cmd_simulate)
 
 
-def new_run_path(name: str, folder: Path = Path("data")) -> Path:
-    """A fresh run path under ``folder``: ``<name>-<UTC timestamp>.h5``, never an existing file."""
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-    path = folder / f"{name}-{stamp}.h5"
-    k = 1
-    while path.exists():
-        path = folder / f"{name}-{stamp}-{k}.h5"
-        k += 1
-    return path
+def add_run_arguments(p: argparse.ArgumentParser) -> None:
+    """--output, --no-pace and --seed: what every recording command takes."""
+    p.add_argument("--output", type=Path, help="run file to create (.h5, must not exist; default: data/<name>-<UTC time>.h5)")
+    p.add_argument("--no-pace", action="store_true", help="run the simulated rig as fast as it can, not in real time")
+    p.add_argument("--seed", type=seed, help="noise seed of the simulated instruments (default: the setup's sim.seed; "
+                                             "sim.seed: null gives a fresh one); the seed used is stored in the run")
 
 
-def check_new_output(path: Path) -> Path:
-    if path.exists():
-        raise UserError(f"{path}: already exists; a run file is never overwritten (choose another --output)")
-    if not path.parent.is_dir():
-        raise UserError(f"{path.parent}: output folder does not exist")
-    return path
+def seed(text: str) -> int:
+    """An argparse type: a whole number >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
 
 
-def _terminate(signum, frame):
-    raise KeyboardInterrupt
+def run_duration(setup, duration: float | None) -> float | None:
+    """The duration a record will run (None: until its profile ends), checked before anything starts."""
+    if duration is None and not setup.profile:
+        duration = setup.duration_s
+    if duration is None:
+        return None
+    if not math.isfinite(duration):
+        raise UserError(f"duration {duration!r} s is not finite; give a number of seconds")
+    if round(duration * setup.sensor.sample_rate_hz) < 1:
+        raise UserError(f"duration {duration!r} s would record no sample at {setup.sensor.sample_rate_hz:g} Hz")
+    return duration
+
+
+def open_lab(args, setup):
+    """The ``Lab`` of a recording command, its path announced on stderr as soon as the file exists."""
+    from ..app.lab import Lab
+
+    lab = Lab.open(setup, output=args.output, pace=not args.no_pace, seed=args.seed, progress=args.progress,
+                   ask_pluck=_ask_pluck)
+    print(f"recording to {lab.path}", file=sys.stderr, flush=True)
+    return lab
+
+
+def report(outcome, what: str = "run") -> int:
+    """Print the run file on stdout and, unless it ended complete, one ``error:`` line; the exit code."""
+    print(outcome.path)
+    if outcome.status == "aborted":
+        print(f"error: {what} aborted ({outcome.reason}); everything recorded until then is in {outcome.path}",
+              file=sys.stderr)
+        return EXIT_ABORTED
+    if outcome.status == "failed":
+        print(f"error: {what} failed ({outcome.reason}); everything recorded until then is in {outcome.path}",
+              file=sys.stderr)
+        return EXIT_FAILED
+    if not outcome.file_finished:
+        print(f"error: {outcome.file_problem}", file=sys.stderr)
+        return EXIT_FAILED
+    return 0
+
+
+def run(args, setup, body, what: str = "run") -> int:
+    """Open a Lab, run ``body(lab)`` in it, report how it ended (the run records every failure itself)."""
+    from ..acquire.progress import progress_reporter
+
+    with progress_reporter(sys.stderr) as progress:
+        args.progress = progress
+        lab = open_lab(args, setup)
+        try:
+            with lab:
+                body(lab)
+        except (Exception, KeyboardInterrupt):
+            pass  # recorded: the run ended 'failed' or 'aborted' with its reason
+    try:
+        return report(lab.outcome, what)
+    except KeyboardInterrupt:  # Ctrl-C while printing: the run is already complete on disk
+        return EXIT_ABORTED
 
 
 def cmd_record(args) -> int:
-    from ..acquire.progress import progress_reporter
-    from ..acquire.session import record_run
-    from ..setupfile import load_setup
+    from ..acquire.session import run_setup
+    from ..app.setups import load_setup
 
-    setup, text = load_setup(args.setup)
-    if args.output is not None:
-        path = check_new_output(args.output)
-    else:
-        Path("data").mkdir(exist_ok=True)
-        path = new_run_path(setup.name)
-    previous = signal.signal(signal.SIGTERM, _terminate)
-    try:
-        with progress_reporter(sys.stderr) as progress:
-            status, reason = record_run(setup, text, str(args.setup), path, args.duration, pace=not args.no_pace,
-                                        progress=progress, ask_pluck=_ask_pluck)
-    except KeyboardInterrupt:  # a second Ctrl-C while the writer closes
-        status, reason = "aborted", "interrupted"
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-    print(path)
-    if status == "aborted":
-        print(f"error: run aborted; everything recorded until then is in {path}", file=sys.stderr)
-        return EXIT_ABORTED
-    if status == "failed":
-        print(f"error: run failed ({reason}); everything recorded until then is in {path}", file=sys.stderr)
-        return EXIT_FAILED
-    return 0
+    setup = load_setup(args.setup)
+    duration = run_duration(setup, args.duration)
+    return run(args, setup, lambda lab: run_setup(lab, setup, args.duration if setup.profile else duration))
 
 
 def _ask_pluck() -> None:
@@ -84,14 +117,10 @@ def _ask_pluck() -> None:
 
 
 def cmd_simulate(args) -> int:
-    from ..acquire.session import record_run, simulated
-    from ..setupfile import load_setup
+    from ..acquire.session import run_setup, simulated
+    from ..app.setups import load_setup
 
-    setup, text = load_setup(args.setup)
-    path = check_new_output(args.output)
-    status, reason = record_run(simulated(setup), text, str(args.setup), path, args.duration, pace=False)
-    print(path)
-    if status != "complete":
-        print(f"error: simulation {status} ({reason}); the run file is {path}", file=sys.stderr)
-        return EXIT_FAILED
-    return 0
+    setup = simulated(load_setup(args.setup))
+    duration = run_duration(setup, args.duration)
+    args.no_pace = True
+    return run(args, setup, lambda lab: run_setup(lab, setup, duration), "simulation")

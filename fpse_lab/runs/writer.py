@@ -7,12 +7,25 @@ group, dataset and attribute is created by the descriptor document, after which 
 grows by appends, and a flush at least every ``flush_interval_s`` leaves a consistent file on
 disk.  If the process dies the file still says ``status = 'running'``;
 ``fpse_lab.runs.recover.recover_run`` finishes it.
+
+Nothing half-written: SIGINT and SIGTERM are held back while a flush appends (a resize and
+its assignment are never separated by a ``KeyboardInterrupt``), the fields of a stream are
+appended before its time axis, and a write error ends the run instead of crashing it. Before
+every flush the writer checks the room left (``fpse_lab.runs.space``) and raises
+``RunFileFull`` while the end of the run still fits; an I/O error raises ``RunFileError`` and
+the file is closed without another write (what reached the disk stays readable by a SWMR
+reader); a run file deleted while recording raises ``RunFileError`` and is written back
+under its name when the run ends.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import re
+import shutil
+import signal
 import socket
 import time
 import warnings
@@ -24,6 +37,7 @@ import numpy as np
 
 from fpse_lab.errors import UserError
 from fpse_lab.jsonio import dumps
+from fpse_lab.runs import space
 
 # HDF5 1.10 file format: readable by 1.10 tools and still allows SWMR.  HDF5 2.0's "latest"
 # writes dimension scales with references that 1.10 cannot read.
@@ -39,6 +53,43 @@ EVENT_DTYPE = np.dtype(
     [("time_s", "<f8"), ("kind", h5py.string_dtype("utf-8", KIND_BYTES)), ("detail", h5py.string_dtype("utf-8", DETAIL_BYTES))]
 )
 FIELD_DTYPES = ("float64", "float32", "int8")
+EVENT_CHUNK = 16  # rows per chunk of /events (66 KiB): the file grows by this much every 16 events
+HELD_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+NETCDF_DIMENSION = "This is a netCDF dimension but not a netCDF variable."
+
+
+class RunFileError(Exception):
+    """The run file could not be written (I/O error, file deleted); the run must end."""
+
+
+class RunFileFull(RunFileError):
+    """The next write would leave too little room to end the run (file-size limit, disk full)."""
+
+
+@contextlib.contextmanager
+def hold_signals():
+    """Hold SIGINT and SIGTERM back while the block runs; a held signal is delivered right after.
+
+    An HDF5 append is a resize and an assignment: a ``KeyboardInterrupt`` between them would
+    leave a blank row. Also used around instrument transactions (a query and its reply).
+    """
+    if not hasattr(signal, "pthread_sigmask"):  # not POSIX: nothing to hold with
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, HELD_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _os_message(exc: BaseException) -> str:
+    """The operating system's words from an h5py write error (its messages run to several lines)."""
+    text = str(exc)
+    found = re.search(r"error message = '([^']*)'", text)
+    if found:
+        return found.group(1)
+    return text.splitlines()[0][:200] if text else type(exc).__name__
 
 
 def now_iso() -> str:
@@ -113,7 +164,8 @@ def _event_row(doc: dict) -> tuple:
 
 
 def _create_events(f: h5py.File) -> h5py.Dataset:
-    """The resizable ``/events`` table, its string fields null-terminated (h5py would null-pad)."""
+    """The resizable ``/events`` table, its string fields null-terminated (h5py would null-pad), on
+    the dimension ``/event``."""
     numpy_type = h5py.h5t.py_create(EVENT_DTYPE)
     file_type = h5py.h5t.create(h5py.h5t.COMPOUND, EVENT_DTYPE.itemsize)
     for i in range(numpy_type.get_nmembers()):
@@ -123,10 +175,14 @@ def _create_events(f: h5py.File) -> h5py.Dataset:
             member.set_strpad(h5py.h5t.STR_NULLTERM)
         file_type.insert(numpy_type.get_member_name(i), numpy_type.get_member_offset(i), member)
     dcpl = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
-    dcpl.set_chunk((64,))
-    space = h5py.h5s.create_simple((0,), (h5py.h5s.UNLIMITED,))
-    events = h5py.Dataset(h5py.h5d.create(f.id, b"events", file_type, space, dcpl=dcpl))
-    events.make_scale("events")  # a dimension of its own, so netCDF readers need no phony dimension
+    dcpl.set_chunk((EVENT_CHUNK,))
+    dataspace = h5py.h5s.create_simple((0,), (h5py.h5s.UNLIMITED,))
+    events = h5py.Dataset(h5py.h5d.create(f.id, b"events", file_type, dataspace, dcpl=dcpl))
+    # A plain table on a netCDF-style dimension "event" (an empty, unlimited dimension scale that is
+    # "a netCDF dimension but not a netCDF variable"): xarray needs no phony dimension for it.
+    dim = f.create_dataset("event", shape=(0,), maxshape=(None,), chunks=(EVENT_CHUNK,), dtype="f4")
+    dim.make_scale(NETCDF_DIMENSION)
+    events.dims[0].attach_scale(dim)
     return events
 
 
@@ -156,6 +212,23 @@ class _StreamBuffer:
             self.pending[name].append(values)
         self.pending["time"].append(times)
 
+    @property
+    def pending_samples(self) -> int:
+        return sum(len(t) for t in self.pending["time"])
+
+    def growth_bytes(self, pending: int | None = None) -> int:
+        """Bytes of chunks that writing ``pending`` samples (default: those buffered) allocates."""
+        pending = self.pending_samples if pending is None else pending
+        return sum(space.chunk_growth(ds.shape[0], pending, ds.chunks[0], ds.dtype.itemsize)
+                   for ds in self.datasets.values())
+
+    def drop(self) -> int:
+        """Forget the buffered blocks; returns how many samples were dropped."""
+        n = self.pending_samples
+        for values in self.pending.values():
+            values.clear()
+        return n
+
     def write(self) -> None:
         if not self.pending["time"]:
             return
@@ -175,6 +248,12 @@ class RunWriter:
     Used as a context manager, leaving without a stop document ends the run as 'aborted'
     (normal exit, KeyboardInterrupt) or 'failed' (any other exception); a stop document's
     status is recorded as given, so an aborted run never says 'complete'.
+
+    ``RunFileFull`` / ``RunFileError`` from a call mean the run must end (see the module
+    docstring); after ``RunFileFull`` blocks are dropped (``dropped_samples``) while events
+    and the stop document are still recorded. ``finished`` tells whether the end of the run
+    was recorded, ``problem`` what went wrong with the file, if anything, and ``path`` where
+    the file is (a deleted file is written back under its name, or beside it if that is taken).
     """
 
     def __init__(self, path: str | os.PathLike, flush_interval_s: float = 0.5, clock=time.monotonic):
@@ -182,12 +261,24 @@ class RunWriter:
         self.flush_interval_s = flush_interval_s
         self._clock = clock
         self.status: str | None = None
+        self.finished = False
+        self.problem: str | None = None
+        self.dropped_samples = 0
+        self._full = self._broken = self._deleted = False
+        self._excess = 0  # largest growth of a flush beyond its chunk estimate, bytes
+        try:
+            space.check_room_to_start(self.path)
+        except OSError as e:
+            raise UserError(f"{self.path}: cannot start a run file: {e}") from None
         try:
             self._file: h5py.File | None = h5py.File(self.path, "x", libver=LIBVER)
         except FileExistsError:
             raise UserError(f"{self.path}: file exists; a run file is never overwritten") from None
         except OSError as e:
             raise UserError(f"{self.path}: cannot create run file ({e})") from None
+        # A second descriptor of the file: to see it deleted, find it if moved, rescue its bytes.
+        self._fd = self._file.id.get_vfd_handle()
+        self._keep_fd = os.dup(self._fd)
         self._streams: dict[str, _StreamBuffer] = {}
         self._events: list[tuple] = []
         self._last_flush = clock()
@@ -200,6 +291,8 @@ class RunWriter:
         }
 
     def __call__(self, doc: dict) -> None:
+        if self._broken:
+            return  # the file cannot be written; the error was raised when it happened
         if self._file is None:
             raise ValueError(f"{self.path}: run already ended; got a {doc.get('kind')!r} document")
         handler = self._handlers.get(doc.get("kind"))
@@ -227,15 +320,95 @@ class RunWriter:
         if self._file is not None:
             self._finish("aborted", "writer closed without a stop document")
 
+    def discard(self) -> None:
+        """Close and delete a file to which nothing was recorded yet (no start document); else ``close()``."""
+        if self.status is not None:
+            self.close()
+            return
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+            self._close_keep_fd()
+            self.path.unlink(missing_ok=True)
+
     def flush(self) -> None:
-        """Write every buffered block and event and flush the file to disk."""
-        for stream in self._streams.values():
-            stream.write()
-        if self._events:
-            append(self._file["events"], np.array(self._events, dtype=EVENT_DTYPE))
-            self._events.clear()
-        self._file.flush()
+        """Write every buffered block and event and flush the file to disk.
+
+        Raises ``RunFileFull`` when the room left would no longer hold the next flush and the
+        end of the run, ``RunFileError`` on a write error or when the file was deleted.
+        """
+        if self._file is None or self._broken:
+            return
+        size = self._size()
+        estimate = sum(s.growth_bytes() for s in self._streams.values()) + self._events_growth()
+        room, limit = space.room_bytes(self.path.parent, size)
+        slack = space.METADATA_SLACK_BYTES + 2 * self._excess
+        full = None
+        if not self._full and estimate + slack + space.RESERVE_BYTES > room:
+            dropped = sum(s.drop() for s in self._streams.values())  # cannot be written and still end the run
+            self.dropped_samples += dropped
+            full = self._full_error(limit, dropped)
+        try:
+            with hold_signals():
+                for stream in self._streams.values():
+                    stream.write()
+                if self._events:
+                    append(self._file["events"], np.array(self._events, dtype=EVENT_DTYPE))
+                    self._events.clear()
+                self._file.flush()
+        except Exception as exc:  # an I/O error inside HDF5: no further write may be tried
+            self._break(exc)
+            raise RunFileError(f"{self.path}: cannot write the run file ({_os_message(exc)})") from None
         self._last_flush = self._clock()
+        grown = self._size() - size
+        self._excess = max(self._excess, grown - estimate)
+        if not self._full and full is None:
+            room -= grown
+            if estimate + slack + space.RESERVE_BYTES > room:  # the next flush like this one would not fit
+                full = self._full_error(limit, 0)
+        if full is not None:
+            self._full = True
+            self.problem = str(full)
+            raise full
+        if not self._deleted and os.fstat(self._keep_fd).st_nlink == 0:
+            self._deleted = True
+            self.problem = f"{self.path}: the run file was deleted while recording"
+            raise RunFileError(f"{self.problem}; what was recorded is written back to {self.path} when the run ends")
+
+    def _size(self) -> int:
+        return max(os.fstat(self._keep_fd).st_size, self._file.id.get_filesize())
+
+    def _events_growth(self) -> int:
+        if not self._events:
+            return 0
+        return space.chunk_growth(self._file["events"].shape[0], len(self._events), EVENT_CHUNK, EVENT_DTYPE.itemsize)
+
+    def _full_error(self, limit: str, dropped: int) -> RunFileFull:
+        lost = f"; the last {dropped} samples could not be written" if dropped else ""
+        return RunFileFull(f"{self.path}: recording stopped before the run file reaches {limit}{lost}")
+
+    def _break(self, exc: BaseException) -> None:
+        """After a failed write HDF5 cannot close the file cleanly (it crashes at exit): point its
+        descriptor at /dev/null, close the library's handle and leave the disk as the error left it."""
+        self._broken = True
+        self.problem = f"{self.path}: cannot write the run file ({_os_message(exc)}); what reached the disk " \
+                       f"is read by `fpse-lab recover {self.path}`"
+        null = os.open(os.devnull, os.O_RDWR)
+        try:
+            os.dup2(null, self._fd)
+        finally:
+            os.close(null)
+        try:
+            self._file.close()
+        except Exception:
+            pass
+        self._file = None
+        self._close_keep_fd()
+
+    def _close_keep_fd(self) -> None:
+        if self._keep_fd is not None:
+            os.close(self._keep_fd)
+            self._keep_fd = None
 
     def _start(self, doc: dict) -> None:
         if self.status is not None:
@@ -292,6 +465,9 @@ class RunWriter:
         stream = self._streams.get(doc["stream"])
         if stream is None:
             raise ValueError(f"block for undeclared stream {doc['stream']!r}")
+        if self._full:
+            self.dropped_samples += len(doc["time"])
+            return
         stream.add(doc)
 
     def _event(self, doc: dict) -> None:
@@ -308,12 +484,48 @@ class RunWriter:
     def _finish(self, status: str, reason: str, end_time: str | None = None) -> None:
         """Flush, close the SWMR file and reopen it without SWMR to record how the run ended."""
         try:
-            self.flush()
-        finally:
+            try:
+                self.flush()
+            except RunFileFull:
+                pass  # the events were written; the dropped blocks are counted
+            except RunFileError:
+                if self._broken:
+                    return
             self._file.close()
             self._file = None
-        # locking=False: a live reader's shared lock must not leave a finished run 'running'.
-        # No other writer can exist: this process created the file exclusively.
-        with h5py.File(self.path, "r+", libver=LIBVER, locking=False) as f:
-            finish_run(f, status, reason, end_time or now_iso())
-        self.status = status
+            path = self._located()
+            # locking=False: a live reader's shared lock must not leave a finished run 'running'.
+            # No other writer can exist: this process created the file exclusively.
+            with hold_signals(), h5py.File(path, "r+", libver=LIBVER, locking=False) as f:
+                finish_run(f, status, reason, end_time or now_iso())
+                if self.dropped_samples:
+                    f.attrs["dropped_samples"] = self.dropped_samples
+            self.path, self.status, self.finished = path, status, True
+        except Exception as exc:
+            if self._file is not None:
+                self._break(exc)
+            self.problem = self.problem or f"{self.path}: cannot record the end of the run ({_os_message(exc)})"
+            raise RunFileError(self.problem) from None
+        finally:
+            self._file = None
+            self._close_keep_fd()
+
+    def _located(self) -> Path:
+        """Where the closed file is now: its path, where it was moved to, or a copy of a deleted file."""
+        mine = os.fstat(self._keep_fd)
+        try:
+            here = os.stat(self.path)
+            if (here.st_dev, here.st_ino) == (mine.st_dev, mine.st_ino):
+                return self.path
+        except FileNotFoundError:
+            pass
+        if mine.st_nlink:  # moved: follow it (Linux names a descriptor's file in /proc)
+            moved = Path(os.readlink(f"/proc/self/fd/{self._keep_fd}"))
+            if moved.is_file():
+                return moved
+        target = self.path if not self.path.exists() else self.path.with_name(f"{self.path.stem}-rescued{self.path.suffix}")
+        with hold_signals(), open(target, "xb") as out:  # deleted: only this descriptor keeps the bytes
+            os.lseek(self._keep_fd, 0, os.SEEK_SET)
+            with os.fdopen(os.dup(self._keep_fd), "rb") as src:
+                shutil.copyfileobj(src, out)
+        return target

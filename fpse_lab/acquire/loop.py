@@ -96,7 +96,7 @@ class Acquisition:
     """The acquisition of one run: see the module docstring."""
 
     def __init__(self, rig: Rig, emit: Emit, *, poll_interval_s: float, block_s: float = BLOCK_S):
-        self.rig, self._emit = rig, emit
+        self.rig, self._sink = rig, emit
         self.fs = rig.sample_rate_hz
         self.block = max(1, int(round(block_s * self.fs)))
         self.poll_interval_s = float(poll_interval_s)
@@ -175,8 +175,8 @@ class Acquisition:
                 with hold_signals():
                     self.rig.tec.set_setpoint_c(setpoint)
 
-    def _emit_reading(self, now: float, state) -> None:
-        self._emit({"kind": "block", "stream": "tec", "time": np.array([now]), "data": {
+    def _emit_reading(self, now: float, state, emit: Emit | None = None) -> None:
+        (emit or self._emit)({"kind": "block", "stream": "tec", "time": np.array([now]), "data": {
             "temperature_c": np.array([state.temperature_c]), "setpoint_c": np.array([state.setpoint_c]),
             "current_a": np.array([state.current_a]), "output_on": np.array([int(state.output_on)], dtype=np.int8)}})
 
@@ -232,12 +232,12 @@ class Acquisition:
                 self._emit_quietly({"kind": "event", "time_s": self.now_s, "event": "abort", "detail": {"reason": reason}})
             heater = heater_off(self.rig.tec)
             if heater.off:
-                try:
+                try:  # the last TEC row shows the output off
                     with hold_signals():
                         final = self.rig.tec.state()
-                    self._emit_quietly_reading(final)
+                    self._emit_reading(self.now_s, final, self._emit_quietly)
                 except Exception:
-                    pass  # the output read back off; the last row is a nicety
+                    pass  # the output read back off; the row is a nicety
             self._emit_quietly({"kind": "event", "time_s": self.now_s, "event": "safe", "detail": heater.to_detail()})
             if not heater.off:
                 status, reason = "failed", HEATER_MAY_BE_ON + (f" (and before that: {reason})" if reason else "")
@@ -245,7 +245,7 @@ class Acquisition:
                                     "detail": {"reason": reason, "problems": list(heater.problems)}})
             self.rig.close()
             try:
-                self._emit({"kind": "stop", "time": end_time(), "status": status, "reason": reason})
+                self._sink({"kind": "stop", "time": end_time(), "status": status, "reason": reason})
             except RunFileError as exc:
                 problem = str(exc)
             self.finished = True
@@ -254,16 +254,18 @@ class Acquisition:
             if locked:
                 self.lock.release()
 
+    def _emit(self, doc: dict) -> None:
+        """Hand a document to the writer; a run file that cannot take more fails the run."""
+        try:
+            self._sink(doc)
+        except RunFileError as exc:
+            self.fail(exc)
+            raise RunFailed(self.reason) from exc
+
     def _emit_quietly(self, doc: dict) -> None:
         """Emit while ending: a file that cannot take it any more must not stop the heater going off."""
         try:
-            self._emit(doc)
-        except RunFileError:
-            pass
-
-    def _emit_quietly_reading(self, state) -> None:
-        try:
-            self._emit_reading(self.now_s, state)
+            self._sink(doc)
         except RunFileError:
             pass
 

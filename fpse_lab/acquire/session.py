@@ -229,6 +229,11 @@ class Session:
                 session._thread.start()
             atexit.register(session._end)
             return session
+        except RunFailed:
+            if core is None or not core.begun:
+                raise
+            atexit.register(session._end)
+            return session  # the run failed as it began (its file full already): every call says so, leaving ends it
         except BaseException as exc:
             _abandon(guard, rig, writer, core, exc)
             raise
@@ -283,7 +288,7 @@ class Session:
             core.check()
             start = (core.samples + (core.block if self._thread is not None else 0)) / core.fs  # the next block not yet read
             self._rig.truth.add_pluck(start, float(amplitude_m), hold_s)
-        self._wait(Hold(start + hold_s, "pluck"))
+        self._wait(Hold(start + hold_s + 1.0 / core.fs, "pluck"))  # up to the sample of the release, which is in the run
         return start + hold_s
 
     def mark(self, kind: str, **detail) -> None:

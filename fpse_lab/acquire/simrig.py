@@ -80,7 +80,7 @@ class EngineSource:
         out = np.empty((4, t.size))
         releases = sorted({p.release_s for p in self.plucks if self.t < p.release_s <= t[-1]})
         start = self.t
-        for stop in [*releases, t[-1]]:
+        for stop in sorted({*releases, float(t[-1])}):  # a release on the block's last sample is one stop, not two
             inside = (t >= start) & (t <= stop) if start == self.t else (t > start) & (t <= stop)
             grid = np.unique(np.concatenate(([start], t[inside], [stop])))
             y = engine.simulate(params, grid, self.state, force=self._force)

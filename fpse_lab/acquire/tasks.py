@@ -92,6 +92,8 @@ class Ramp(Task):
         return self.from_c + math.copysign(moved, span)
 
     def on_tec(self, now_s: float, reading: Reading) -> float | None:
+        if self.done:
+            return None
         target = self.target_c(now_s)
         if target == self.to_c or abs(target - self.sent_c) >= self.resolution_c:
             self.sent_c = target

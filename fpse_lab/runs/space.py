@@ -22,7 +22,7 @@ import resource
 from pathlib import Path
 
 KIB, MIB = 1024, 1024 * 1024
-RESERVE_BYTES = 512 * KIB  # the end of a run: last events and TEC row, closing and reopening for the status
+RESERVE_BYTES = 256 * KIB  # the end of a run (measured: 7 KiB; a new events chunk and TEC chunks: 95 KiB), twice over
 METADATA_SLACK_BYTES = 64 * KIB  # chunk index and object headers of one flush, before any is measured
 DISK_MARGIN_BYTES = 16 * MIB  # free space left to the rest of the system on the run file's disk
 START_BYTES = 64 * KIB  # a new run file before its first samples: superblock, setup text, empty datasets

@@ -54,6 +54,8 @@ EVENT_DTYPE = np.dtype(
 )
 FIELD_DTYPES = ("float64", "float32", "int8")
 EVENT_CHUNK = 16  # rows per chunk of /events (66 KiB): the file grows by this much every 16 events
+MAX_FLUSH_BYTES = 8 * 1024 * 1024  # flush at least this often, whatever the clock says (unpaced runs)
+MIN_FLUSH_BYTES = 16 * 1024
 HELD_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 NETCDF_DIMENSION = "This is a netCDF dimension but not a netCDF variable."
 
@@ -266,6 +268,9 @@ class RunWriter:
         self.dropped_samples = 0
         self._full = self._broken = self._deleted = False
         self._excess = 0  # largest growth of a flush beyond its chunk estimate, bytes
+        self._pending_bytes = 0  # samples buffered since the last flush, bytes
+        self._flush_bytes = MAX_FLUSH_BYTES  # flush once this much is buffered (less as the room shrinks)
+        self._chunk_bytes = 0  # one chunk of every dataset: what a flush may allocate beyond its samples
         try:
             space.check_room_to_start(self.path)
         except OSError as e:
@@ -360,11 +365,16 @@ class RunWriter:
             self._break(exc)
             raise RunFileError(f"{self.path}: cannot write the run file ({_os_message(exc)})") from None
         self._last_flush = self._clock()
+        self._pending_bytes = 0
         grown = self._size() - size
         self._excess = max(self._excess, grown - estimate)
         if not self._full and full is None:
+            # The next flush may hold up to _flush_bytes of samples, plus a partly filled chunk per dataset:
+            # stop now if that and the end of the run would not fit; else flush often enough that it will.
             room -= grown
-            if estimate + slack + space.RESERVE_BYTES > room:  # the next flush like this one would not fit
+            spare = room - slack - space.RESERVE_BYTES - self._chunk_bytes
+            self._flush_bytes = int(min(MAX_FLUSH_BYTES, max(MIN_FLUSH_BYTES, spare / 2)))
+            if spare < self._flush_bytes:
                 full = self._full_error(limit, 0)
         if full is not None:
             self._full = True
@@ -436,6 +446,8 @@ class RunWriter:
             raise ValueError("second descriptor document; all streams must be declared in one")
         for name, spec in doc["streams"].items():
             self._streams[name] = self._create_stream(name, spec)
+        self._chunk_bytes = EVENT_CHUNK * EVENT_DTYPE.itemsize + sum(
+            ds.chunks[0] * ds.dtype.itemsize for stream in self._streams.values() for ds in stream.datasets.values())
         self._file.swmr_mode = True  # from here on the file only grows by appends
         self.flush()
 
@@ -465,10 +477,10 @@ class RunWriter:
         stream = self._streams.get(doc["stream"])
         if stream is None:
             raise ValueError(f"block for undeclared stream {doc['stream']!r}")
-        if self._full:
-            self.dropped_samples += len(doc["time"])
-            return
-        stream.add(doc)
+        stream.add(doc)  # after RunFileFull only the end of the run follows (a last TEC row): the reserve holds it
+        self._pending_bytes += sum(np.asarray(v).nbytes for v in doc["data"].values()) + np.asarray(doc["time"]).nbytes
+        if self._pending_bytes >= self._flush_bytes and not self._full:
+            self.flush()
 
     def _event(self, doc: dict) -> None:
         if self.status is None:

@@ -77,9 +77,15 @@ def _in_shutdown(frame: FrameType | None) -> bool:
 
 
 class SignalGuard:
-    """SIGINT/SIGTERM handling for one run; see the module docstring."""
+    """SIGINT/SIGTERM handling for a run (or for a whole command that opens one); see the module docstring.
+
+    One guard is active at a time: ``SignalGuard.active`` is the installed one, and a run that
+    finds one (the command line's) uses it rather than installing its own, so the first signal
+    of a burst interrupts once and the rest are acknowledged until the command has finished.
+    """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
+    active: SignalGuard | None = None
 
     def __init__(self) -> None:
         self.signal: int | None = None  # the signal that stopped the run, if one did
@@ -92,23 +98,35 @@ class SignalGuard:
         name = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM"}.get(self.signal, "a signal")
         return f"interrupted by the user ({name})"
 
-    def install(self) -> None:
-        """Take SIGINT and SIGTERM over (does nothing outside the main thread, where Python cannot)."""
+    @classmethod
+    def take(cls) -> tuple[SignalGuard, bool]:
+        """The active guard, or a new one installed; and whether the caller owns it (must ``restore`` it)."""
+        if cls.active is not None:
+            return cls.active, False
+        guard = cls()
+        return guard, guard.install()
+
+    def install(self) -> bool:
+        """Take SIGINT and SIGTERM over; False outside the main thread, where Python cannot."""
         if threading.current_thread() is not threading.main_thread() or self._previous:
-            return
+            return False
         for sig in self.SIGNALS:
             self._previous[sig] = signal.signal(sig, self._handle)
+        SignalGuard.active = self
+        return True
 
     def restore(self) -> None:
         """Give SIGINT and SIGTERM back to whoever had them."""
         for sig, handler in self._previous.items():
             signal.signal(sig, handler)
         self._previous.clear()
+        if SignalGuard.active is self:
+            SignalGuard.active = None
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         if self.stopping or self.signal is not None or _in_shutdown(frame):
             self.acknowledged += 1
-            os.write(2, b"fpse-lab: still stopping: switching the heater off and closing the run file; please wait\n")
+            os.write(2, b"fpse-lab: signal received again: already stopping (heater off, run file closed first); please wait\n")
             return
         self.signal = signum
         self.stopping = True

@@ -203,6 +203,7 @@ class Session:
         self._end_reason = ""
         self.outcome: Outcome | None = None
         self.tec = TEC(self)
+        self._owns_guard = False
 
     # -- starting --------------------------------------------------------------------------
     @classmethod
@@ -214,14 +215,14 @@ class Session:
         ``rig_setup`` is the setup the rig is built from when it differs from the one recorded
         (a resolved seed); any failure on the way switches the heater off and ends the file.
         """
-        guard = SignalGuard()
-        guard.install()
+        guard, owned = SignalGuard.take()
         rig = writer = core = None
         try:
             rig = build_rig(rig_setup or setup, pace=pace)
             writer = RunWriter(path)
             core = Acquisition(rig, writer, poll_interval_s=setup.tec.poll_interval_s)
             session = cls(core, writer, rig, setup, guard, pace=pace, progress=progress, ask_pluck=ask_pluck)
+            session._owns_guard = owned
             meta = {"backend": rig.backend, "clock": "real time" if pace else "simulated", **(metadata or {})}
             core.begin({"setup_name": setup.name, "setup_text": setup_text, "setup_path": setup_path, "metadata": meta})
             if pace:
@@ -235,7 +236,7 @@ class Session:
             atexit.register(session._end)
             return session  # the run failed as it began (its file full already): every call says so, leaving ends it
         except BaseException as exc:
-            _abandon(guard, rig, writer, core, exc)
+            _abandon(guard, owned, rig, writer, core, exc)
             raise
 
     # -- readings and state ----------------------------------------------------------------
@@ -400,7 +401,8 @@ class Session:
             self.outcome = Outcome(writer.path, status, reason, heater.off, core.samples, core.now_s, writer.finished,
                                    problem or writer.problem)
         finally:
-            guard.restore()
+            if self._owns_guard:
+                guard.restore()
             atexit.unregister(self._end)
         return self.outcome
 
@@ -506,7 +508,8 @@ def _seconds(what: str, seconds: float, fs: float) -> float:
 
 
 @shutdown_path
-def _abandon(guard: SignalGuard, rig, writer: RunWriter | None, core: Acquisition | None, exc: BaseException) -> None:
+def _abandon(guard: SignalGuard, owned: bool, rig, writer: RunWriter | None, core: Acquisition | None,
+             exc: BaseException) -> None:
     """Starting failed: the heater off, the instruments closed, the file ended (or removed if nothing is in it)."""
     guard.stopping = True
     try:
@@ -521,7 +524,8 @@ def _abandon(guard: SignalGuard, rig, writer: RunWriter | None, core: Acquisitio
         if writer is not None:
             writer.discard()
     finally:
-        guard.restore()
+        if owned:
+            guard.restore()
 
 
 def run_setup(session: Session, setup: Setup, duration_s: float | None = None, profile: Sequence | None = None) -> None:

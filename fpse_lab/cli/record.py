@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
 from pathlib import Path
 
@@ -76,8 +77,8 @@ def report(outcome, what: str = "run") -> int:
               file=sys.stderr)
         return EXIT_ABORTED
     if outcome.status == "failed":
-        print(f"error: {what} failed ({outcome.reason}); everything recorded until then is in {outcome.path}",
-              file=sys.stderr)
+        where = f"everything recorded until then is in {outcome.path}" if outcome.file_finished else outcome.file_problem
+        print(f"error: {what} failed ({outcome.reason}); {where}", file=sys.stderr)
         return EXIT_FAILED
     if not outcome.file_finished:
         print(f"error: {outcome.file_problem}", file=sys.stderr)
@@ -86,21 +87,38 @@ def report(outcome, what: str = "run") -> int:
 
 
 def run(args, setup, body, what: str = "run") -> int:
-    """Open a Lab, run ``body(lab)`` in it, report how it ended (the run records every failure itself)."""
-    from ..acquire.progress import progress_reporter
+    """Open a Lab, run ``body(lab)`` in it, report how it ended (the run records every failure itself).
 
-    with progress_reporter(sys.stderr) as progress:
-        args.progress = progress
-        lab = open_lab(args, setup)
-        try:
-            with lab:
-                body(lab)
-        except (Exception, KeyboardInterrupt):
-            pass  # recorded: the run ended 'failed' or 'aborted' with its reason
+    SIGTERM is a Ctrl-C here: the first of either interrupts the run, every later one is
+    acknowledged and ignored until the command has printed its report.
+    """
+    from ..acquire.progress import progress_reporter
+    from ..acquire.safety import SignalGuard
+
+    guard = SignalGuard()  # the run uses it: one burst of Ctrl-C / SIGTERM interrupts once, for the whole command
+    guard.install()
     try:
+        with progress_reporter(sys.stderr) as progress:
+            args.progress = progress
+            try:
+                lab = open_lab(args, setup)
+            except KeyboardInterrupt:
+                print(f"error: {what} interrupted while starting; the heater was switched off", file=sys.stderr)
+                return EXIT_ABORTED
+            try:
+                with lab:
+                    body(lab)
+            except (Exception, KeyboardInterrupt):
+                pass  # recorded: the run ended 'failed' or 'aborted' with its reason
         return report(lab.outcome, what)
-    except KeyboardInterrupt:  # Ctrl-C while printing: the run is already complete on disk
-        return EXIT_ABORTED
+    finally:
+        guard.stopping = True
+        guard.restore()
+        if guard.signal is not None:
+            # Interrupted by a signal, the process is about to exit 130: the rest of a burst must not kill it
+            # with the default action while Python shuts down (which resets Python-level handlers, not SIG_IGN).
+            for sig in guard.SIGNALS:
+                signal.signal(sig, signal.SIG_IGN)
 
 
 def cmd_record(args) -> int:

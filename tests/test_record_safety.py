@@ -14,6 +14,8 @@ import h5py
 import numpy as np
 import pytest
 
+from test_cli import _wait_for_samples  # noqa: E402  (tests/ is on the path: pytest's rootdir import)
+
 from fpse_lab.acquire import session as session_module
 from fpse_lab.cli import main
 from fpse_lab.runs.reader import open_run
@@ -127,19 +129,6 @@ def test_a_heater_that_stays_on_fails_the_run_with_exit_1(tmp_path, capsys, monk
     assert "THE HEATER MAY STILL BE ON" in error_line(err)
     with h5py.File(out, "r") as f:
         assert f.attrs["status"] == "failed"
-
-
-def _wait_for_samples(path, n, timeout=30):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            with h5py.File(path, "r", swmr=True) as f:
-                if f["channels/x_p"].shape[0] >= n:
-                    return
-        except (OSError, KeyError):
-            pass
-        time.sleep(0.05)
-    raise AssertionError(f"{path} never reached {n} samples")
 
 
 BURSTS = {

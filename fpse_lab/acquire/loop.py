@@ -36,7 +36,8 @@ from .rig import Rig
 from .safety import HEATER_MAY_BE_ON, HeaterOff, heater_off, shutdown_path
 from .tasks import Task
 
-BLOCK_S = 0.1  # samples are read and emitted in blocks of this length
+BLOCK_S = 0.1  # samples are read and emitted in blocks of this length (real time: the disk lags by ~0.6 s at most)
+UNPACED_BLOCK_S = 0.5  # simulated time runs in longer blocks (at most a TEC poll interval): 2-3 times faster
 LOCK_TIMEOUT_S = 10.0  # how long ending a run waits for a TEC call in progress before going ahead
 
 Emit = Callable[[dict], None]

@@ -30,7 +30,7 @@ from typing import Callable, Sequence
 
 from ..runs.writer import RunWriter
 from ..setupfile import SWEEP_MAX_DECAY_S, SWEEP_RATE_C_PER_MIN, SWEEP_SETTLE_FOR_S, SWEEP_SETTLE_WITHIN_C, SWEEP_TIMEOUT_S, Setup
-from .loop import Acquisition, Background, Progress, RunFailed, utc_now
+from .loop import BLOCK_S, UNPACED_BLOCK_S, Acquisition, Background, Progress, RunFailed, utc_now
 from .rig import build_rig
 from .safety import SignalGuard, heater_off, shutdown_path
 from .tasks import Decay, DecayEnd, Hold, NoiseFloor, Ramp, Stable, Task
@@ -220,7 +220,8 @@ class Session:
         try:
             rig = build_rig(rig_setup or setup, pace=pace)
             writer = RunWriter(path)
-            core = Acquisition(rig, writer, poll_interval_s=setup.tec.poll_interval_s)
+            poll = setup.tec.poll_interval_s
+            core = Acquisition(rig, writer, poll_interval_s=poll, block_s=BLOCK_S if pace else min(UNPACED_BLOCK_S, poll))
             session = cls(core, writer, rig, setup, guard, pace=pace, progress=progress, ask_pluck=ask_pluck)
             session._owns_guard = owned
             meta = {"backend": rig.backend, "clock": "real time" if pace else "simulated", **(metadata or {})}

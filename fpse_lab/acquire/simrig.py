@@ -89,5 +89,6 @@ class EngineSource:
             if stop in releases:
                 self.released.append((stop, float(self.state[2])))
         self.t = float(t[-1])
+        self.plucks = [p for p in self.plucks if p.release_s > self.t]  # a finger that has let go pushes no more
         self.last_truth = out
         return out[2]

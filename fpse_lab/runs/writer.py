@@ -27,6 +27,7 @@ import re
 import shutil
 import signal
 import socket
+import threading
 import time
 import warnings
 from datetime import datetime, timezone
@@ -68,21 +69,42 @@ class RunFileFull(RunFileError):
     """The next write would leave too little room to end the run (file-size limit, disk full)."""
 
 
+_hold = threading.local()
+
+
 @contextlib.contextmanager
 def hold_signals():
-    """Hold SIGINT and SIGTERM back while the block runs; a held signal is delivered right after.
+    """Hold SIGINT and SIGTERM back while the block runs; a signal that came is delivered right after.
 
     An HDF5 append is a resize and an assignment: a ``KeyboardInterrupt`` between them would
-    leave a blank row. Also used around instrument transactions (a query and its reply).
+    leave a blank row. Also used around instrument transactions (a query and its reply). Python
+    runs signal handlers in the main thread only, so there the handlers are swapped for one that
+    notes the signal, and the signal is raised again once the block is done; in another thread
+    nothing can interrupt the block.
     """
-    if not hasattr(signal, "pthread_sigmask"):  # not POSIX: nothing to hold with
-        yield
+    if threading.current_thread() is not threading.main_thread() or getattr(_hold, "depth", 0):
+        _hold.depth = getattr(_hold, "depth", 0) + 1
+        try:
+            yield
+        finally:
+            _hold.depth -= 1
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, HELD_SIGNALS)
+    came: list[int] = []
+    previous = {sig: signal.signal(sig, lambda signum, frame: came.append(signum)) for sig in HELD_SIGNALS}
+    _hold.depth = 1
     try:
         yield
+    except BaseException:
+        failed = True  # the block's own error goes first; the run ends on it anyway
+        raise
+    else:
+        failed = False
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        _hold.depth = 0
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        for signum in dict.fromkeys(came) if not failed else ():  # each signal once, in the order they came
+            signal.raise_signal(signum)
 
 
 def _os_message(exc: BaseException) -> str:

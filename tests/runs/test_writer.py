@@ -135,3 +135,97 @@ def test_flushes_on_the_clock_and_on_every_event(tmp_path):
     assert on_disk.shape == (5000,) and writer._file["events"].shape == (1,)
     writer(simrun.stop_doc())
     assert writer.status == "complete"
+
+
+def test_events_are_a_plain_table_on_a_netcdf_dimension(finished_run):
+    with h5py.File(finished_run, "r") as f:
+        events = f["events"]
+        assert not h5py.h5ds.is_scale(events.id) and "CLASS" not in events.attrs
+        assert events.dims[0][0].name == "/event" and h5py.h5ds.is_scale(f["event"].id)
+        assert all(isinstance(value, str) for value in f.attrs.values() if not isinstance(value, (int, np.integer)))
+
+
+def test_a_signal_during_a_flush_arrives_after_it(tmp_path):
+    """SIGINT is held back while the writer appends: never a blank row, the interrupt comes after."""
+    import os
+    import signal
+
+    writer = RunWriter(tmp_path / "run.h5")
+    for doc in simrun.run_docs(0.3)[:-1]:
+        writer(doc)
+    real_append = __import__("fpse_lab.runs.writer", fromlist=["append"]).append
+    calls = []
+
+    def append_then_signal(ds, values):
+        n = ds.shape[0]
+        ds.resize((n + len(values),))
+        if not calls:
+            os.kill(os.getpid(), signal.SIGINT)  # between the resize and the assignment
+        calls.append(ds.name)
+        ds[n:] = values
+
+    import fpse_lab.runs.writer as writer_module
+    writer_module.append = append_then_signal
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            writer({"kind": "event", "time_s": 0.3, "event": "note", "detail": {"text": "x"}})
+    finally:
+        writer_module.append = real_append
+    writer(simrun.stop_doc("aborted", "Ctrl-C"))
+    with open_run(writer.path) as run:
+        assert [e.kind for e in run.events] == ["pluck", "note"] and len(run.channels["x_p"]) == 3000
+
+
+def test_disk_nearly_full_stops_the_run_before_the_end_cannot_be_written(tmp_path, monkeypatch):
+    from fpse_lab.runs import space
+    from fpse_lab.runs.writer import RunFileFull
+
+    free = [float("inf")]
+    monkeypatch.setattr(space, "free_disk_bytes", lambda folder: free[0])
+    writer = RunWriter(tmp_path / "run.h5", flush_interval_s=0.0)
+    docs = simrun.run_docs(3.0)[:-1]
+    with pytest.raises(RunFileFull, match="free space on the disk"):
+        for i, doc in enumerate(docs):
+            if i == 20:
+                free[0] = space.DISK_MARGIN_BYTES + space.RESERVE_BYTES + 600_000  # someone filled the disk
+            writer(doc)
+    n_written = writer._file["channels/x_p"].shape[0]
+    writer({"kind": "event", "time_s": 1.0, "event": "error", "detail": {"reason": "disk full"}})  # the end still fits
+    writer(simrun.stop_doc("failed", "disk full"))
+    assert writer.finished and writer.dropped_samples == 0
+    with open_run(writer.path) as run:
+        assert run.status == "failed" and [e.kind for e in run.events][-1] == "error"
+        assert len(run.channels["x_p"]) == n_written >= 1000
+
+
+def test_a_deleted_run_file_is_written_back_when_the_run_ends(tmp_path):
+    from fpse_lab.runs.writer import RunFileError
+
+    path = tmp_path / "run.h5"
+    writer = RunWriter(path, flush_interval_s=0.0)
+    docs = simrun.run_docs(0.5)
+    for doc in docs[:6]:
+        writer(doc)
+    path.unlink()  # a clean-up script, a slip of the hand
+    with pytest.raises(RunFileError, match="deleted while recording"):
+        for doc in docs[6:12]:
+            writer(doc)
+    writer({"kind": "event", "time_s": 0.3, "event": "error", "detail": {"reason": "deleted"}})
+    writer(simrun.stop_doc("failed", "the run file was deleted"))
+    assert writer.finished and writer.path == path
+    with open_run(path) as run:
+        assert run.status == "failed" and len(run.channels["x_p"]) >= 2000 and run.events[-1].kind == "error"
+
+
+def test_a_write_error_closes_the_file_without_another_write(tmp_path, monkeypatch):
+    from fpse_lab.runs.writer import RunFileError
+
+    writer = RunWriter(tmp_path / "run.h5", flush_interval_s=0.0)
+    for doc in simrun.run_docs(0.5)[:8]:
+        writer(doc)
+    monkeypatch.setattr(h5py.File, "flush", lambda self: (_ for _ in ()).throw(
+        OSError("Unable to flush file (file write failed: errno = 5, error message = 'Input/output error')")))
+    with pytest.raises(RunFileError, match="Input/output error"):
+        writer(simrun.blocks(4)[0])
+    writer(simrun.stop_doc("failed", "I/O error"))  # ignored: the file takes no more writes
+    assert not writer.finished and "fpse-lab recover" in writer.problem

@@ -1,8 +1,9 @@
 """How fast `fpse-lab record --no-pace` runs the simulated rig, as a multiple of real time.
 
-Records each config for DURATION seconds of simulated time (the full chain: engine
-integration, Philtec curve, simulated DAQ, TEC emulator over its dialect, HDF5 writer) and
-prints simulated seconds per wall-clock second. Usage: python benchmarks/record_speed.py [DURATION]
+Records each config for DURATION seconds of simulated time through the public API
+(``fl.Lab.open(setup, pace=False)``: engine integration, Philtec curve, simulated DAQ, TEC
+emulator over its dialect, HDF5 writer) and prints simulated seconds per wall-clock second.
+Usage: python benchmarks/record_speed.py [DURATION]
 """
 
 import sys
@@ -10,8 +11,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from fpse_lab.acquire.session import record_run
-from fpse_lab.setupfile import load_setup
+import fpse_lab as fl
 
 CONFIGS = Path(__file__).parents[1] / "configs"
 
@@ -21,11 +21,13 @@ def main(duration: float = 60.0) -> None:
     print(f"{'setup':10s} {'wall s':>8s} {'x real time':>12s}")
     with tempfile.TemporaryDirectory() as tmp:
         for name in ("config1", "config2", "config3"):
-            setup, text = load_setup(CONFIGS / f"{name}.yaml")
+            setup = fl.load_setup(CONFIGS / f"{name}.yaml")
             t0 = time.perf_counter()
-            status, _ = record_run(setup, text, name, Path(tmp) / f"{name}.h5", duration, pace=False)
+            with fl.Lab.open(setup, output=Path(tmp) / f"{name}.h5", pace=False) as lab:
+                lab.tec.set(setup.tec.setpoint_c)
+                lab.record(duration)
             wall = time.perf_counter() - t0
-            assert status == "complete"
+            assert lab.outcome.status == "complete"
             print(f"{name:10s} {wall:8.2f} {duration / wall:12.1f}")
 
 

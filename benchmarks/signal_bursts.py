@@ -87,7 +87,8 @@ def main() -> None:
     print(f"{n} bursts ({sum(r['paced'] for r in results)} real time, {n - sum(r['paced'] for r in results)} --no-pace): "
           f"left running {count('running')}, without their safe event {count('unsafe')}, unreadable {count('unreadable')}, "
           f"tracebacks {count('traceback')}, hung {count('hung')}, exit code not 130: "
-          f"{sum(r.get('code') != 130 for r in results)}, acknowledged-but-not-obeyed second signals: see stderr of each run")
+          f"{sum(r.get('code') != 130 for r in results)}; runs that acknowledged a later signal of the burst: "
+          f"{sum(any('signal received again' in line for line in r.get('stderr', [])) for r in results)}")
 
 
 if __name__ == "__main__":

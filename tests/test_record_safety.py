@@ -176,6 +176,7 @@ def test_signal_bursts_are_acknowledged_not_obeyed(burst_runs, name):
 
 @pytest.mark.parametrize("args, message", [
     (["--duration", "inf"], "not finite"),
+    (["--duration", "1e308"], "too long"),
     (["--duration", "1e-6"], "no sample"),
     (["--output", "run.txt"], "must end in .h5"),
 ])

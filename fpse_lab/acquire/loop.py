@@ -110,6 +110,7 @@ class Acquisition:
         self.reason = ""
         self.heater: HeaterOff | None = None
         self.begun = self.finished = False
+        self.start_time: datetime | None = None  # the start document's time
         self._next_poll = 0.0
 
     @property
@@ -121,7 +122,9 @@ class Acquisition:
     def begin(self, start: dict) -> None:
         """Emit the start and descriptor documents, take the first TEC reading, start the probe."""
         with self.lock:
-            self._emit({"kind": "start", "time": utc_now(), "software_version": __version__, **start})
+            self.start_time = datetime.now(timezone.utc)
+            self._emit({"kind": "start", "time": self.start_time.isoformat(timespec="milliseconds"),
+                        "software_version": __version__, **start})
             self.begun = True
             self._emit(descriptor(self.rig))
             self._poll()

@@ -24,7 +24,7 @@ import math
 import re
 import traceback
 from dataclasses import dataclass
-from datetime import datetime, timedelta
+from datetime import timedelta
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -81,6 +81,10 @@ class SweepPoint:
 
 class _DeadlineReached(Exception):
     """Internal: the run's time limit (``run_profile(max_s=...)``) came during a call."""
+
+
+class _Unclosed(Exception):
+    """Internal: how the atexit hook ends a session nobody closed."""
 
 
 class TEC:
@@ -197,7 +201,6 @@ class Session:
         self._progress = progress
         self._ask_pluck = ask_pluck or (lambda: None)
         self._thread: Background | None = None
-        self._start_time = datetime.now().astimezone()
         self._context: str | None = None  # what the current sweep or profile step is, for progress
         self._deadline_s: float | None = None
         self._end_reason = ""
@@ -229,12 +232,12 @@ class Session:
             if pace:
                 session._thread = Background(core)
                 session._thread.start()
-            atexit.register(session._end)
+            atexit.register(session._at_exit)
             return session
         except RunFailed:
             if core is None or not core.begun:
                 raise
-            atexit.register(session._end)
+            atexit.register(session._at_exit)
             return session  # the run failed as it began (its file full already): every call says so, leaving ends it
         except BaseException as exc:
             _abandon(guard, owned, rig, writer, core, exc)
@@ -392,6 +395,8 @@ class Session:
             tb_text = None
             if exc_type is None:
                 status, reason = "complete", self._end_reason
+            elif issubclass(exc_type, _Unclosed):
+                status, reason = "aborted", str(exc)
             elif issubclass(exc_type, KeyboardInterrupt):
                 status, reason = "aborted", guard.reason if guard.signal is not None else "interrupted (KeyboardInterrupt)"
             else:
@@ -404,14 +409,19 @@ class Session:
         finally:
             if self._owns_guard:
                 guard.restore()
-            atexit.unregister(self._end)
+            atexit.unregister(self._at_exit)
         return self.outcome
+
+    def _at_exit(self) -> None:
+        """The program is ending with the session still open: end it 'aborted', heater off."""
+        self._end_reason = "the program ended without closing the Lab"
+        self._end(_Unclosed, _Unclosed(self._end_reason), None)
 
     def _end_time(self) -> str:
         """When the run ended: now in real time; the start plus the run time when simulated time ran freely."""
-        if self._pace:
+        if self._pace or self._core.start_time is None:
             return utc_now()
-        return (self._start_time + timedelta(seconds=self._core.now_s)).isoformat(timespec="milliseconds")
+        return (self._core.start_time + timedelta(seconds=self._core.now_s)).isoformat(timespec="milliseconds")
 
     # -- machinery ---------------------------------------------------------------------------
     def _event(self, kind: str, detail: dict) -> None:
@@ -501,7 +511,7 @@ def _seconds(what: str, seconds: float, fs: float) -> float:
         seconds = float(seconds)
     except (TypeError, ValueError):
         raise ValueError(f"{what}: {seconds!r} is not a number of seconds") from None
-    if not math.isfinite(seconds) or seconds <= 0:
+    if not math.isfinite(seconds * fs) or seconds <= 0:
         raise ValueError(f"{what}: must be a finite number of seconds > 0, got {seconds!r}")
     if round(seconds * fs) < 1:
         raise ValueError(f"{what}: {seconds!r} s is shorter than one sample at {fs:g} Hz")

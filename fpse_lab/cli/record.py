@@ -52,8 +52,8 @@ def run_duration(setup, duration: float | None) -> float | None:
         duration = setup.duration_s
     if duration is None:
         return None
-    if not math.isfinite(duration):
-        raise UserError(f"duration {duration!r} s is not finite; give a number of seconds")
+    if not math.isfinite(duration * setup.sensor.sample_rate_hz):
+        raise UserError(f"duration {duration!r} s is not finite (or too long to count its samples); give a number of seconds")
     if round(duration * setup.sensor.sample_rate_hz) < 1:
         raise UserError(f"duration {duration!r} s would record no sample at {setup.sensor.sample_rate_hz:g} Hz")
     return duration

@@ -1,6 +1,7 @@
 """fl.Lab on the simulated rig: the calls, the events they leave, and how every ending leaves the heater."""
 
 import json
+from datetime import datetime
 from pathlib import Path
 
 import h5py
@@ -59,6 +60,9 @@ def test_the_issue_example_runs_and_records_each_call(tmp_path):
         ramp = (tec_t > 0) & (tec_t < t_ramped)
         assert np.all(np.diff(setpoints[ramp]) > 0) and setpoints[-1] == 66.0
         assert f["tec/output_on"][-1] == 0 and f["tec/output_on"][-2] == 1  # the final row shows the output off
+        start, end = (datetime.fromisoformat(f.attrs[k]) for k in ("start_time", "end_time"))
+        assert (end - start).total_seconds() == pytest.approx(o.duration_s, abs=1e-3)  # simulated time's own clock
+        assert ev[-1][0] == pytest.approx(o.duration_s)
         meta = json.loads(f.attrs["metadata_json"])
         assert meta["clock"] == "simulated" and meta["seed"] == setup.sim.seed
         assert f["setup"][()].decode().startswith("# written by fpse-lab from")  # a changed setup is not the file
@@ -284,3 +288,24 @@ def test_bad_outputs_are_refused_before_anything_starts(tmp_path, rigs):
         fl.Lab.open(lab_setup, output=tmp_path / "r.h5", pace=False)
     assert rigs == [] and sorted(p.name for p in tmp_path.iterdir()) == ["old.h5"]
     assert (tmp_path / "old.h5").read_bytes() == b"precious"
+
+
+UNCLOSED = """
+import sys
+import fpse_lab as fl
+lab = fl.Lab.open(fl.load_setup(sys.argv[1]), output=sys.argv[2], pace=False)
+lab.tec.set(315.0)
+lab.record(0.5)
+# the script ends without closing the Lab
+"""
+
+
+def test_a_lab_left_open_is_ended_when_the_program_exits(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "unclosed.h5"
+    subprocess.run([sys.executable, "-c", UNCLOSED, str(CONFIG2), str(out)], check=True, timeout=60)
+    with h5py.File(out, "r") as f:
+        assert f.attrs["status"] == "aborted" and "without closing" in f.attrs["reason"]
+        assert f["tec/output_on"][-1] == 0

@@ -29,6 +29,7 @@ from datetime import datetime, timezone
 from typing import Callable
 
 import numpy as np
+from drivers.tec.controller import TECState
 
 from .. import __version__
 from ..runs.writer import RunFileError, hold_signals
@@ -105,7 +106,7 @@ class Acquisition:
         self.lock = threading.RLock()
         self.changed = threading.Condition(self.lock)  # notified after every step and on failure
         self.tasks: list[Task] = []
-        self.reading = None  # the last TEC reading (drivers.tec.controller.TECState)
+        self.reading: TECState | None = None  # the last TEC reading
         self.failure: BaseException | None = None
         self.reason = ""
         self.heater: HeaterOff | None = None

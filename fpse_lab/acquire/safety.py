@@ -20,7 +20,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from types import FrameType
-from typing import Callable, TypeVar
+from typing import Any, Callable, TypeVar
 
 from ..runs.writer import hold_signals
 
@@ -91,11 +91,12 @@ class SignalGuard:
         self.signal: int | None = None  # the signal that stopped the run, if one did
         self.acknowledged = 0  # signals deferred and ignored
         self.stopping = False  # set when the run begins to end: every signal from then on is deferred
-        self._previous: dict[int, object] = {}
+        self._previous: dict[int, Any] = {}
 
     @property
     def reason(self) -> str:
-        name = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM"}.get(self.signal, "a signal")
+        names = {int(signal.SIGINT): "Ctrl-C", int(signal.SIGTERM): "SIGTERM"}
+        name = names.get(self.signal, "a signal") if self.signal is not None else "a signal"
         return f"interrupted by the user ({name})"
 
     @classmethod

@@ -26,7 +26,9 @@ import traceback
 from dataclasses import dataclass
 from datetime import timedelta
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Self, Sequence
+
+from drivers.tec.controller import TECState
 
 from ..runs.writer import RunWriter
 from ..setupfile import SWEEP_MAX_DECAY_S, SWEEP_RATE_C_PER_MIN, SWEEP_SETTLE_FOR_S, SWEEP_SETTLE_WITHIN_C, SWEEP_TIMEOUT_S, Setup
@@ -102,22 +104,22 @@ class TEC:
     @property
     def temperature_c(self) -> float:
         """The latest hot-end temperature reading, C."""
-        return self._s._core.reading.temperature_c
+        return self._s._reading().temperature_c
 
     @property
     def setpoint_c(self) -> float:
         """The setpoint the controller reported at the latest poll, C."""
-        return self._s._core.reading.setpoint_c
+        return self._s._reading().setpoint_c
 
     @property
     def current_a(self) -> float:
         """The heater current at the latest poll, A."""
-        return self._s._core.reading.current_a
+        return self._s._reading().current_a
 
     @property
     def output_on(self) -> bool:
         """Whether the output was on at the latest poll."""
-        return bool(self._s._core.reading.output_on)
+        return bool(self._s._reading().output_on)
 
     def read(self):
         """A fresh reading from the controller (``TECState``), not waiting for the next poll."""
@@ -125,7 +127,24 @@ class TEC:
 
     # -- settings ------------------------------------------------------------------------
     def set(self, temperature_c: float) -> float:
-        """Set the setpoint (validated, read back) and switch the output on; returns the setpoint read back, C.
+        """Set the setpoint (validated, read back) and switch the output on.
+
+        Parameters
+        ----------
+        temperature_c : float
+            The setpoint, C.
+
+        Returns
+        -------
+        float
+            The setpoint read back from the controller, C.
+
+        Raises
+        ------
+        drivers.errors.LimitError
+            Outside the setup's or the instrument's limits: nothing is sent (a ``tec_refused`` event).
+        RunFailed
+            The run has failed already.
 
         Examples
         --------
@@ -148,6 +167,20 @@ class TEC:
         The ramp starts from the current setpoint if the output is on, else from the measured
         temperature (so switching on never jumps to an old setpoint). The setpoint is sent as it
         moves by the controller's resolution, each validated and read back by the driver.
+
+        Parameters
+        ----------
+        to_c : float
+            The final setpoint, C (checked against the setup's ``tec.limits`` before the ramp starts).
+        rate_c_per_min : float
+            Ramp rate, C per minute (> 0).
+
+        Raises
+        ------
+        ValueError
+            ``to_c`` outside the limits, or a rate that is not a positive number.
+        RunFailed
+            The run failed during the ramp (an instrument fault, a write error).
         """
         to_c, rate = float(to_c), float(rate_c_per_min)
         self._s._check_setpoint(to_c)
@@ -168,15 +201,34 @@ class TEC:
         self._s._event("setpoint", {"setpoint_c": to_c, "output_on": True})
 
     def wait_stable(self, within_c: float = 0.5, for_s: float = 30.0, timeout_s: float = 1800.0) -> float:
-        """Wait until the hot end has stayed within ``within_c`` of the setpoint for ``for_s``; returns the seconds waited.
+        """Wait until the hot end has stayed within ``within_c`` of the setpoint for ``for_s``.
 
-        Raises ``NotStableError`` after ``timeout_s`` (uncaught, it ends the run 'failed').
+        Parameters
+        ----------
+        within_c : float
+            Half-width of the band around the setpoint, C.
+        for_s : float
+            How long the temperature must stay in the band, s of run time.
+        timeout_s : float
+            Give up after this long, s.
+
+        Returns
+        -------
+        float
+            Seconds of run time waited.
+
+        Raises
+        ------
+        NotStableError
+            Not stable within ``timeout_s`` (uncaught, it ends the run 'failed').
+        RunFailed
+            The run failed while waiting.
         """
         core = self._s._core
         start = core.now_s
         task = Stable(within_c, for_s, timeout_s, start)
         self._s._wait(task)
-        reading = task.last
+        reading = task.last or self._s._reading()
         self._s._event("stable", {"setpoint_c": reading.setpoint_c, "temperature_c": reading.temperature_c,
                                   "within_c": within_c, "for_s": for_s, "waited_s": core.now_s - start})
         return core.now_s - start
@@ -212,7 +264,7 @@ class Session:
     @classmethod
     def _begin(cls, setup: Setup, *, setup_text: str, setup_path: str, path: Path, pace: bool = True,
                progress: Callable[[Progress], None] | None = None, ask_pluck: Callable[[], None] | None = None,
-               metadata: dict | None = None, rig_setup: Setup | None = None) -> Session:
+               metadata: dict | None = None, rig_setup: Setup | None = None) -> Self:
         """Build the rig, create the run file and start acquiring; the safe path is armed first.
 
         ``rig_setup`` is the setup the rig is built from when it differs from the one recorded
@@ -268,18 +320,40 @@ class Session:
     def record(self, seconds: float) -> None:
         """Record for ``seconds`` of run time (samples and TEC readings, as always).
 
-        Raises ``ValueError`` for a duration that is not finite, not positive or shorter than a sample.
+        Parameters
+        ----------
+        seconds : float
+            How long, s (with ``pace=False`` exactly that many samples' worth).
+
+        Raises
+        ------
+        ValueError
+            A duration that is not finite, not positive or shorter than one sample.
+        RunFailed
+            The run failed while recording.
         """
         seconds = _seconds("record", seconds, self._core.fs)
         self._event("record", {"seconds": seconds})
         self._wait(Hold(self._core.now_s + seconds))
 
     def pluck(self, amplitude_m: float = 0.002, hold_s: float = 0.3) -> float | None:
-        """Pluck the power piston; returns the release time (run time, s), or None on the lab rig.
+        """Pluck the power piston.
 
         On the simulated rig a finger takes the piston to ``amplitude_m`` over ``hold_s`` and
         lets go (a ``pluck`` event at the release); the call returns at the release. On the lab
         rig the user is asked to pluck (``ask_pluck``) and the call returns at once.
+
+        Parameters
+        ----------
+        amplitude_m : float
+            Displacement at the release, m (simulated rig).
+        hold_s : float
+            How long the finger pushes before letting go, s.
+
+        Returns
+        -------
+        float or None
+            The release time (run time, s); None on the lab rig.
         """
         hold_s = _seconds("pluck hold_s", hold_s, self._core.fs)
         if not math.isfinite(amplitude_m):
@@ -344,9 +418,10 @@ class Session:
                     release = self.pluck(amplitude_m, hold_s)
                     decay = Decay(noise, self._core.fs, release_s=release, start_s=self.time_s, max_s=max_decay_s)
                     self._wait(decay)
-                    decays.append(decay.end)
-                    self._event("decay_end", {"index": i, "pluck": k, "reason": decay.end.reason,
-                                              "release_s": decay.end.release_s, "noise_rms_m": noise})
+                    end = decay.end or DecayEnd("max_s", release, self.time_s)
+                    decays.append(end)
+                    self._event("decay_end", {"index": i, "pluck": k, "reason": end.reason, "release_s": end.release_s,
+                                              "noise_rms_m": noise})
                 points.append(SweepPoint(i, target, stable_s, noise, tuple(decays)))
         finally:
             self._context = outer
@@ -376,12 +451,11 @@ class Session:
         """End the run 'complete' (or 'failed' if it failed); the same as leaving the ``with`` block."""
         return self._end()
 
-    def __enter__(self) -> Session:
+    def __enter__(self) -> Self:
         return self
 
-    def __exit__(self, exc_type, exc, tb) -> bool:
+    def __exit__(self, exc_type, exc, tb) -> None:
         self._end(exc_type, exc, tb)
-        return False
 
     @shutdown_path
     def _end(self, exc_type=None, exc=None, tb=None) -> Outcome:
@@ -404,13 +478,14 @@ class Session:
                 tb_text = "".join(traceback.format_exception(exc_type, exc, tb, limit=8))
             status, reason, heater, problem = core.finish(status, reason, traceback_text=tb_text, end_time=self._end_time)
             writer = self._writer
-            self.outcome = Outcome(writer.path, status, reason, heater.off, core.samples, core.now_s, writer.finished,
-                                   problem or writer.problem)
+            outcome = Outcome(writer.path, status, reason, heater.off, core.samples, core.now_s, writer.finished,
+                              problem or writer.problem)
+            self.outcome = outcome
         finally:
             if self._owns_guard:
                 guard.restore()
             atexit.unregister(self._at_exit)
-        return self.outcome
+        return outcome
 
     def _at_exit(self) -> None:
         """The program is ending with the session still open: end it 'aborted', heater off."""
@@ -424,6 +499,13 @@ class Session:
         return (self._core.start_time + timedelta(seconds=self._core.now_s)).isoformat(timespec="milliseconds")
 
     # -- machinery ---------------------------------------------------------------------------
+    def _reading(self) -> TECState:
+        """The latest TEC poll (there is always one: the run takes it as it begins)."""
+        reading = self._core.reading
+        if reading is None:
+            raise RunFailed("no TEC reading yet")
+        return reading
+
     def _event(self, kind: str, detail: dict) -> None:
         self._core.check()
         self._core.event(kind, detail)
@@ -483,7 +565,7 @@ class Session:
             core.check()
             if task.done:
                 return
-            if not self._thread.alive:
+            if self._thread is not None and not self._thread.alive:
                 raise RunFailed("the acquisition thread stopped")
             self._deadline_check()
             self._report(task)
@@ -496,6 +578,7 @@ class Session:
         if self._progress is None:
             return
         core = self._core
+        end: float | None
         if self._deadline_s is not None:
             end = self._deadline_s  # the run's own limit
         else:
@@ -576,4 +659,5 @@ def record_run(setup: Setup, setup_text: str, setup_path: str, path: Path, durat
             run_setup(session, setup, duration_s, profile)
     except (Exception, KeyboardInterrupt):
         pass  # the run recorded why it ended
-    return session.outcome.status, session.outcome.reason
+    outcome = session.close()  # already ended: the same outcome
+    return outcome.status, outcome.reason

@@ -23,8 +23,11 @@ import numpy as np
 class Reading(Protocol):
     """What a task reads of a TEC poll (``drivers.tec.controller.TECState`` is one)."""
 
-    temperature_c: float
-    setpoint_c: float
+    @property
+    def temperature_c(self) -> float: ...
+
+    @property
+    def setpoint_c(self) -> float: ...
 
 
 class NotStableError(RuntimeError):

@@ -45,11 +45,15 @@ class Lab(Session):
 
     Examples
     --------
+    >>> import tempfile, pathlib
     >>> import fpse_lab as fl
     >>> setup = fl.load_setup("configs/config2.yaml")
-    >>> with fl.Lab.open(setup, output=tmp / "doc.h5", pace=False) as lab:
-    ...     _ = lab.tec.set(315.0)
+    >>> out = pathlib.Path(tempfile.mkdtemp()) / "doc.h5"
+    >>> with fl.Lab.open(setup, output=out, pace=False) as lab:
+    ...     lab.tec.set(315.0)
     ...     lab.record(seconds=0.5)
+    ...     lab.mark("note", text="a doctest")
+    315.0
     >>> lab.outcome.status, lab.outcome.samples, lab.outcome.heater_off
     ('complete', 500, True)
     """

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import yaml
 
@@ -39,7 +40,7 @@ def load_setup(path: str | os.PathLike) -> Setup:
     >>> setup.name, setup.sensor.sample_rate_hz
     ('config2', 1000.0)
     """
-    setup, text = setupfile.load_setup(path)
+    setup, text = setupfile.load_setup(Path(path))
     setup._source_text, setup._source_path = text, str(path)
     return setup
 
@@ -54,7 +55,7 @@ def setup_text(setup: Setup) -> tuple[str, str]:
     if text is not None:
         try:
             if setupfile.parse_setup(text, source or "<setup>").model_dump() == setup.model_dump():
-                return text, source
+                return text, source or "<setup>"
         except UserError:
             pass
     note = "from a Setup object" if source is None else f"from {source}, changed after loading"

@@ -305,7 +305,7 @@ class RunWriter:
             raise UserError(f"{self.path}: cannot create run file ({e})") from None
         # A second descriptor of the file: to see it deleted, find it if moved, rescue its bytes.
         self._fd = self._file.id.get_vfd_handle()
-        self._keep_fd = os.dup(self._fd)
+        self._keep_fd: int | None = os.dup(self._fd)
         self._streams: dict[str, _StreamBuffer] = {}
         self._events: list[tuple] = []
         self._last_flush = clock()
@@ -322,7 +322,7 @@ class RunWriter:
             return  # the file cannot be written; the error was raised when it happened
         if self._file is None:
             raise ValueError(f"{self.path}: run already ended; got a {doc.get('kind')!r} document")
-        handler = self._handlers.get(doc.get("kind"))
+        handler = self._handlers.get(str(doc.get("kind")))
         if handler is None:
             raise ValueError(f"unknown document kind {doc.get('kind')!r}")
         handler(doc)
@@ -380,9 +380,9 @@ class RunWriter:
                 for stream in self._streams.values():
                     stream.write()
                 if self._events:
-                    append(self._file["events"], np.array(self._events, dtype=EVENT_DTYPE))
+                    append(self._h5["events"], np.array(self._events, dtype=EVENT_DTYPE))
                     self._events.clear()
-                self._file.flush()
+                self._h5.flush()
         except Exception as exc:  # an I/O error inside HDF5: no further write may be tried
             self._break(exc)
             raise RunFileError(f"{self.path}: cannot write the run file ({_os_message(exc)})") from None
@@ -402,18 +402,31 @@ class RunWriter:
             self._full = True
             self.problem = str(full)
             raise full
-        if not self._deleted and os.fstat(self._keep_fd).st_nlink == 0:
+        if not self._deleted and os.fstat(self._fd_kept).st_nlink == 0:
             self._deleted = True
             self.problem = f"{self.path}: the run file was deleted while recording"
             raise RunFileError(f"{self.problem}; what was recorded is written back to {self.path} when the run ends")
 
+    @property
+    def _h5(self) -> h5py.File:
+        """The open file (a document after the end of the run is refused before it gets here)."""
+        if self._file is None:
+            raise ValueError(f"{self.path}: the run file is closed")
+        return self._file
+
     def _size(self) -> int:
-        return max(os.fstat(self._keep_fd).st_size, self._file.id.get_filesize())
+        return max(os.fstat(self._fd_kept).st_size, self._h5.id.get_filesize())
+
+    @property
+    def _fd_kept(self) -> int:
+        if self._keep_fd is None:
+            raise ValueError(f"{self.path}: the run file is closed")
+        return self._keep_fd
 
     def _events_growth(self) -> int:
         if not self._events:
             return 0
-        return space.chunk_growth(self._file["events"].shape[0], len(self._events), EVENT_CHUNK, EVENT_DTYPE.itemsize)
+        return space.chunk_growth(self._h5["events"].shape[0], len(self._events), EVENT_CHUNK, EVENT_DTYPE.itemsize)
 
     def _full_error(self, limit: str, dropped: int) -> RunFileFull:
         lost = f"; the last {dropped} samples could not be written" if dropped else ""
@@ -431,7 +444,7 @@ class RunWriter:
         finally:
             os.close(null)
         try:
-            self._file.close()
+            self._h5.close()
         except Exception:
             pass
         self._file = None
@@ -445,7 +458,7 @@ class RunWriter:
     def _start(self, doc: dict) -> None:
         if self.status is not None:
             raise ValueError("second start document")
-        f = self._file
+        f = self._h5
         attrs = {
             "status": "running",
             "start_time": doc["time"],
@@ -464,20 +477,20 @@ class RunWriter:
     def _descriptor(self, doc: dict) -> None:
         if self.status is None:
             raise ValueError("descriptor document before the start document")
-        if self._file.swmr_mode:
+        if self._h5.swmr_mode:
             raise ValueError("second descriptor document; all streams must be declared in one")
         for name, spec in doc["streams"].items():
             self._streams[name] = self._create_stream(name, spec)
         self._chunk_bytes = EVENT_CHUNK * EVENT_DTYPE.itemsize + sum(
             ds.chunks[0] * ds.dtype.itemsize for stream in self._streams.values() for ds in stream.datasets.values())
-        self._file.swmr_mode = True  # from here on the file only grows by appends
+        self._h5.swmr_mode = True  # from here on the file only grows by appends
         self.flush()
 
     def _create_stream(self, name: str, spec: dict) -> _StreamBuffer:
         rate = spec.get("sample_rate_hz")
         rate_attr = float(rate) if rate else math.nan
         chunks = (chunk_length(rate),)
-        group = self._file.create_group(name)
+        group = self._h5.create_group(name)
         group.attrs["sample_rate_hz"] = rate_attr
         for key, value in spec.get("attrs", {}).items():
             group.attrs[key] = _attr_value(value)
@@ -525,7 +538,7 @@ class RunWriter:
             except RunFileError:
                 if self._broken:
                     return
-            self._file.close()
+            self._h5.close()
             self._file = None
             path = self._located()
             # locking=False: a live reader's shared lock must not leave a finished run 'running'.
@@ -546,7 +559,8 @@ class RunWriter:
 
     def _located(self) -> Path:
         """Where the closed file is now: its path, where it was moved to, or a copy of a deleted file."""
-        mine = os.fstat(self._keep_fd)
+        kept = self._fd_kept
+        mine = os.fstat(kept)
         try:
             here = os.stat(self.path)
             if (here.st_dev, here.st_ino) == (mine.st_dev, mine.st_ino):
@@ -554,12 +568,12 @@ class RunWriter:
         except FileNotFoundError:
             pass
         if mine.st_nlink:  # moved: follow it (Linux names a descriptor's file in /proc)
-            moved = Path(os.readlink(f"/proc/self/fd/{self._keep_fd}"))
+            moved = Path(os.readlink(f"/proc/self/fd/{kept}"))
             if moved.is_file():
                 return moved
         target = self.path if not self.path.exists() else self.path.with_name(f"{self.path.stem}-rescued{self.path.suffix}")
         with hold_signals(), open(target, "xb") as out:  # deleted: only this descriptor keeps the bytes
-            os.lseek(self._keep_fd, 0, os.SEEK_SET)
-            with os.fdopen(os.dup(self._keep_fd), "rb") as src:
+            os.lseek(kept, 0, os.SEEK_SET)
+            with os.fdopen(os.dup(kept), "rb") as src:
                 shutil.copyfileobj(src, out)
         return target

@@ -131,6 +131,7 @@ def test_flushes_on_the_clock_and_on_every_event(tmp_path):
     writer(simrun.blocks(3)[0])
     assert on_disk.shape == (4000,)
     writer(simrun.blocks(4)[0])
+    assert on_disk.shape == (4000,)  # the clock restarted at that flush: buffered again
     writer({"kind": "event", "time_s": 0.45, "event": "pluck", "detail": {}})
     assert on_disk.shape == (5000,) and writer._file["events"].shape == (1,)
     writer(simrun.stop_doc())

@@ -31,11 +31,13 @@ from typing import Callable, Self, Sequence
 from drivers.tec.controller import TECState
 
 from ..runs.writer import RunWriter
-from ..setupfile import SWEEP_MAX_DECAY_S, SWEEP_RATE_C_PER_MIN, SWEEP_SETTLE_FOR_S, SWEEP_SETTLE_WITHIN_C, SWEEP_TIMEOUT_S, Setup
+from ..setupfile import Setup
 from .loop import BLOCK_S, UNPACED_BLOCK_S, Acquisition, Background, Progress, RunFailed, utc_now
 from .rig import build_rig
 from .safety import SignalGuard, heater_off, shutdown_path
-from .tasks import Decay, DecayEnd, Hold, NoiseFloor, Ramp, Stable, Task
+from .sweep import SweepPoint, run_sweep
+from .tasks import Hold, Task
+from .tec import TEC
 
 WAIT_SLICE_S = 0.1  # a waiting call wakes at least this often (progress, Ctrl-C)
 STOP_TIMEOUT_S = 5.0  # how long ending a run waits for the acquisition thread's last block
@@ -43,7 +45,6 @@ STOP_TIMEOUT_S = 5.0  # how long ending a run waits for the acquisition thread's
 RECORDER_EVENTS = frozenset({"start", "stop", "safe", "error", "abort", "pluck", "pluck_prompt", "setpoint", "ramp",
                              "stable", "output", "record", "sweep_point", "decay_end"})
 _KIND = re.compile(r"[A-Za-z][A-Za-z0-9_.-]{0,30}")
-NOISE_FLOOR_S = 1.0  # a sweep measures the resting piston this long before its plucks
 
 
 @dataclass(frozen=True)
@@ -65,182 +66,12 @@ class Outcome:
                 "file_problem": self.file_problem}
 
 
-@dataclass(frozen=True)
-class SweepPoint:
-    """One temperature of a sweep: when it was stable, the noise floor, and how each decay ended."""
-
-    index: int
-    setpoint_c: float
-    stable_s: float  # run time at which the hot end was stable (the ``sweep_point`` event)
-    noise_rms_m: float  # rms displacement of the resting piston just before the plucks
-    decays: tuple[DecayEnd, ...]
-
-    def to_dict(self) -> dict:
-        return {"index": self.index, "setpoint_c": self.setpoint_c, "stable_s": self.stable_s,
-                "noise_rms_m": self.noise_rms_m,
-                "decays": [{"reason": d.reason, "release_s": d.release_s, "end_s": d.end_s} for d in self.decays]}
-
-
 class _DeadlineReached(Exception):
     """Internal: the run's time limit (``run_profile(max_s=...)``) came during a call."""
 
 
 class _Unclosed(Exception):
     """Internal: how the atexit hook ends a session nobody closed."""
-
-
-class TEC:
-    """The hot end's temperature controller during a run (``lab.tec``).
-
-    Every setpoint goes through the driver, which validates it against the setup's and the
-    instrument's limits and reads it back; every call is an event in the run. Readings
-    (``temperature_c``, ``setpoint_c``, ``current_a``, ``output_on``) are the latest poll.
-    """
-
-    def __init__(self, session: Session):
-        self._s = session
-
-    # -- latest readings -----------------------------------------------------------------
-    @property
-    def temperature_c(self) -> float:
-        """The latest hot-end temperature reading, C."""
-        return self._s._reading().temperature_c
-
-    @property
-    def setpoint_c(self) -> float:
-        """The setpoint the controller reported at the latest poll, C."""
-        return self._s._reading().setpoint_c
-
-    @property
-    def current_a(self) -> float:
-        """The heater current at the latest poll, A."""
-        return self._s._reading().current_a
-
-    @property
-    def output_on(self) -> bool:
-        """Whether the output was on at the latest poll."""
-        return bool(self._s._reading().output_on)
-
-    def read(self):
-        """A fresh reading from the controller (``TECState``), not waiting for the next poll."""
-        return self._s._core.tec_call(lambda tec: tec.state())
-
-    # -- settings ------------------------------------------------------------------------
-    def set(self, temperature_c: float) -> float:
-        """Set the setpoint (validated, read back) and switch the output on.
-
-        Parameters
-        ----------
-        temperature_c : float
-            The setpoint, C.
-
-        Returns
-        -------
-        float
-            The setpoint read back from the controller, C.
-
-        Raises
-        ------
-        drivers.errors.LimitError
-            Outside the setup's or the instrument's limits: nothing is sent (a ``tec_refused`` event).
-        RunFailed
-            The run has failed already.
-
-        Examples
-        --------
-        >>> lab.tec.set(60.0)  # doctest: +SKIP
-        60.0
-        """
-        def call(tec):
-            readback = tec.set_setpoint_c(temperature_c)
-            if not tec.output_on():
-                tec.output(True)
-            return readback
-
-        readback = self._s._tec_call("set", {"setpoint_c": temperature_c}, call)
-        self._s._event("setpoint", {"setpoint_c": readback, "output_on": True})
-        return readback
-
-    def ramp(self, to_c: float, rate_c_per_min: float) -> None:
-        """Move the setpoint linearly to ``to_c`` at ``rate_c_per_min``; returns when it is there.
-
-        The ramp starts from the current setpoint if the output is on, else from the measured
-        temperature (so switching on never jumps to an old setpoint). The setpoint is sent as it
-        moves by the controller's resolution, each validated and read back by the driver.
-
-        Parameters
-        ----------
-        to_c : float
-            The final setpoint, C (checked against the setup's ``tec.limits`` before the ramp starts).
-        rate_c_per_min : float
-            Ramp rate, C per minute (> 0).
-
-        Raises
-        ------
-        ValueError
-            ``to_c`` outside the limits, or a rate that is not a positive number.
-        RunFailed
-            The run failed during the ramp (an instrument fault, a write error).
-        """
-        to_c, rate = float(to_c), float(rate_c_per_min)
-        self._s._check_setpoint(to_c)
-        core = self._s._core
-
-        def start(tec):
-            on = tec.output_on()
-            start_c = tec.setpoint_c() if on else self._s._clamp(tec.temperature_c())
-            if not on:
-                tec.set_setpoint_c(start_c)
-                tec.output(True)
-            return start_c
-
-        from_c = self._s._tec_call("ramp", {"to_c": to_c, "rate_c_per_min": rate}, start)
-        task = Ramp(from_c, to_c, rate, core.now_s, self._s._rig.tec.dialect.resolution_c)
-        self._s._event("ramp", {"from_c": from_c, "to_c": to_c, "rate_c_per_min": rate})
-        self._s._wait(task)
-        self._s._event("setpoint", {"setpoint_c": to_c, "output_on": True})
-
-    def wait_stable(self, within_c: float = 0.5, for_s: float = 30.0, timeout_s: float = 1800.0) -> float:
-        """Wait until the hot end has stayed within ``within_c`` of the setpoint for ``for_s``.
-
-        Parameters
-        ----------
-        within_c : float
-            Half-width of the band around the setpoint, C.
-        for_s : float
-            How long the temperature must stay in the band, s of run time.
-        timeout_s : float
-            Give up after this long, s.
-
-        Returns
-        -------
-        float
-            Seconds of run time waited.
-
-        Raises
-        ------
-        NotStableError
-            Not stable within ``timeout_s`` (uncaught, it ends the run 'failed').
-        RunFailed
-            The run failed while waiting.
-        """
-        core = self._s._core
-        start = core.now_s
-        task = Stable(within_c, for_s, timeout_s, start)
-        self._s._wait(task)
-        reading = task.last or self._s._reading()
-        self._s._event("stable", {"setpoint_c": reading.setpoint_c, "temperature_c": reading.temperature_c,
-                                  "within_c": within_c, "for_s": for_s, "waited_s": core.now_s - start})
-        return core.now_s - start
-
-    def off(self) -> None:
-        """Switch the output off and confirm it by reading it back (retried); raises ``RunFailed`` if it stays on."""
-        result = self._s._core.tec_call(lambda tec: heater_off(tec))
-        self._s._event("output", {"output_on": not result.off, **result.to_detail()})
-        if not result.off:
-            exc = RuntimeError("the TEC output did not switch off")
-            self._s._core.fail(exc)
-            raise RunFailed(self._s._core.reason) from exc
 
 
 class Session:
@@ -381,51 +212,15 @@ class Session:
                              f"'_', '.' or '-', at most 31 characters, and none of {sorted(RECORDER_EVENTS)})")
         self._event(kind, detail)
 
-    def sweep(self, temperatures_c: Sequence[float], *, plucks: int = 3, settle_within_c: float = SWEEP_SETTLE_WITHIN_C,
-              settle_for_s: float = SWEEP_SETTLE_FOR_S, rate_c_per_min: float = SWEEP_RATE_C_PER_MIN,
-              timeout_s: float = SWEEP_TIMEOUT_S, amplitude_m: float = 0.002, hold_s: float = 0.3,
-              max_decay_s: float = SWEEP_MAX_DECAY_S) -> tuple[SweepPoint, ...]:
-        """A temperature sweep: at each temperature ramp, soak until stable, then pluck and record each decay.
+    def sweep(self, temperatures_c: Sequence[float], **options) -> tuple[SweepPoint, ...]:
+        """A temperature sweep; see ``fpse_lab.acquire.sweep.run_sweep`` for what it does and its options.
 
-        At each point: ``tec.ramp(T, rate_c_per_min)``, ``tec.wait_stable(settle_within_c,
-        settle_for_s, timeout_s)``, a ``sweep_point`` event ``{"index", "setpoint_c", "plucks"}``,
-        ``NOISE_FLOOR_S`` of the resting piston (its rms is the noise floor), then ``plucks``
-        times: ``pluck(amplitude_m, hold_s)`` and record until the decay's envelope (rms over 1 s)
-        is down at 1.5 times the noise floor, or ``max_decay_s`` (a ``decay_end`` event says
-        which). Every temperature is checked against the limits before the first ramp.
+        Returns
+        -------
+        tuple of SweepPoint
+            One per temperature: when it was stable, the noise floor, how each decay ended.
         """
-        temps = [float(t) for t in temperatures_c]
-        if not temps:
-            raise ValueError("sweep: no temperatures")
-        if isinstance(plucks, bool) or int(plucks) != plucks or plucks < 1:
-            raise ValueError(f"sweep: plucks must be a whole number >= 1, got {plucks!r}")
-        for t in temps:
-            self._check_setpoint(t)
-        points, outer = [], self._context
-        try:
-            for i, target in enumerate(temps):
-                self._context = f"point {i + 1}/{len(temps)} ({target:g} C)" if outer is None else \
-                    f"{outer}, point {i + 1}/{len(temps)} ({target:g} C)"
-                self.tec.ramp(target, rate_c_per_min)
-                self.tec.wait_stable(settle_within_c, settle_for_s, timeout_s)
-                stable_s = self.time_s
-                self._event("sweep_point", {"index": i, "setpoint_c": target, "plucks": int(plucks)})
-                floor = NoiseFloor(self.time_s + NOISE_FLOOR_S)
-                self._wait(floor)
-                noise = max(floor.rms_m, 1e-12) if math.isfinite(floor.rms_m) else 1e-12
-                decays = []
-                for k in range(int(plucks)):
-                    release = self.pluck(amplitude_m, hold_s)
-                    decay = Decay(noise, self._core.fs, release_s=release, start_s=self.time_s, max_s=max_decay_s)
-                    self._wait(decay)
-                    end = decay.end or DecayEnd("max_s", release, self.time_s)
-                    decays.append(end)
-                    self._event("decay_end", {"index": i, "pluck": k, "reason": end.reason, "release_s": end.release_s,
-                                              "noise_rms_m": noise})
-                points.append(SweepPoint(i, target, stable_s, noise, tuple(decays)))
-        finally:
-            self._context = outer
-        return tuple(points)
+        return run_sweep(self, temperatures_c, **options)
 
     def run_profile(self, steps: Sequence, *, max_s: float | None = None) -> str:
         """Run setup-profile steps (ramp, soak, pluck, wait, sweep) as the calls above.

@@ -41,7 +41,8 @@ class Lab(Session):
 
     The calls (``tec.set``, ``tec.ramp``, ``tec.wait_stable``, ``tec.off``, ``pluck``,
     ``record``, ``mark``, ``sweep``, ``run_profile``) are documented on
-    ``fpse_lab.acquire.session.Session`` and ``fpse_lab.acquire.session.TEC``.
+    ``fpse_lab.acquire.session.Session``, ``fpse_lab.acquire.tec.TEC`` and
+    ``fpse_lab.acquire.sweep.run_sweep``.
 
     Examples
     --------

@@ -29,9 +29,9 @@ def add_parser(sub) -> None:
 
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
     """--output, --no-pace and --seed: what every recording command takes."""
-    p.add_argument("--output", type=Path, help="run file to create (.h5, must not exist; default: data/<name>-<UTC time>.h5)")
+    p.add_argument("--output", type=Path, metavar="RUN.h5", help="run file to create (.h5, must not exist; default: data/<name>-<UTC time>.h5)")
     p.add_argument("--no-pace", action="store_true", help="run the simulated rig as fast as it can, not in real time")
-    p.add_argument("--seed", type=seed, help="noise seed of the simulated instruments (default: the setup's sim.seed; "
+    p.add_argument("--seed", type=seed, metavar="N", help="noise seed of the simulated instruments (default: the setup's sim.seed; "
                                              "sim.seed: null gives a fresh one); the seed used is stored in the run")
 
 

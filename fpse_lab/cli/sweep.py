@@ -35,17 +35,17 @@ def add_parser(sub) -> None:
     p = sub.add_parser("sweep", help="temperature sweep: at each hot-end temperature ramp, soak, pluck and record decays",
                        description="For each temperature: ramp to it, soak until the hot end is stable, then pluck "
                                    "the piston and record each decay until it has died out, all in one run file.")
-    p.add_argument("--setup", required=True, type=Path, help="setup file (YAML)")
-    p.add_argument("--temperatures", required=True, type=temperatures,
+    p.add_argument("--setup", required=True, type=Path, metavar="FILE", help="setup file (YAML)")
+    p.add_argument("--temperatures", required=True, type=temperatures, metavar="START:STOP:COUNT",
                    help="hot-end temperatures, C: START:STOP:COUNT (e.g. 100:315:6) or T1,T2,...")
-    p.add_argument("--plucks", type=whole, default=3, help="plucks (decays) at each temperature (default 3)")
-    p.add_argument("--settle-within", type=positive, default=SWEEP_SETTLE_WITHIN_C,
+    p.add_argument("--plucks", type=whole, default=3, metavar="N", help="plucks (decays) at each temperature (default 3)")
+    p.add_argument("--settle-within", type=positive, default=SWEEP_SETTLE_WITHIN_C, metavar="C",
                    help=f"stable when within this many C of the setpoint (default {SWEEP_SETTLE_WITHIN_C:g})")
-    p.add_argument("--settle-for", type=positive, default=SWEEP_SETTLE_FOR_S,
+    p.add_argument("--settle-for", type=positive, default=SWEEP_SETTLE_FOR_S, metavar="S",
                    help=f"... for this many seconds (default {SWEEP_SETTLE_FOR_S:g})")
-    p.add_argument("--rate", type=positive, default=SWEEP_RATE_C_PER_MIN,
+    p.add_argument("--rate", type=positive, default=SWEEP_RATE_C_PER_MIN, metavar="C_PER_MIN",
                    help=f"ramp rate between temperatures, C per minute (default {SWEEP_RATE_C_PER_MIN:g})")
-    p.add_argument("--timeout", type=positive, default=SWEEP_TIMEOUT_S,
+    p.add_argument("--timeout", type=positive, default=SWEEP_TIMEOUT_S, metavar="S",
                    help=f"fail if a temperature is not stable after this many seconds (default {SWEEP_TIMEOUT_S:g})")
     add_run_arguments(p)
     p.set_defaults(func=cmd_sweep)

@@ -19,29 +19,41 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 #: public name -> module that defines it (filled in as the application layer grows)
 _PUBLIC: dict[str, str] = {
     "UserError": "fpse_lab.errors",
+    # experiments
+    "load_setup": "fpse_lab.app.setups",
+    "Lab": "fpse_lab.app.lab",
+    "RunFailed": "fpse_lab.acquire.loop",
+    "NotStableError": "fpse_lab.acquire.tasks",
+    # runs and their analysis
+    "open_run": "fpse_lab.app.runs",
+    "identify": "fpse_lab.app.identify",
+    "summary": "fpse_lab.app.summary",
+    "fit_engine": "fpse_lab.app.fit",
+    "EngineFit": "fpse_lab.app.fit",
+    # the model
+    "stability": "fpse_lab.app.stability",
+    "Sweep": "fpse_lab.app.stability",
+    "StabilityResult": "fpse_lab.app.stability",
+    # the TEC controller
     "tec_read": "fpse_lab.app.tec",
     "tec_set": "fpse_lab.app.tec",
     "tec_off": "fpse_lab.app.tec",
     "tec_list": "fpse_lab.app.tec",
     "TecReading": "fpse_lab.app.tec",
-    "stability": "fpse_lab.app.stability",
-    "Sweep": "fpse_lab.app.stability",
-    "StabilityResult": "fpse_lab.app.stability",
-    "fit_engine": "fpse_lab.app.fit",
-    "EngineFit": "fpse_lab.app.fit",
-    "identify": "fpse_lab.app.identify",
-    "open_run": "fpse_lab.app.runs",
-    "summary": "fpse_lab.app.summary",
 }
 
 if TYPE_CHECKING:  # the static view of the lazy names, for type checkers and IDEs
+    from fpse_lab.acquire.loop import RunFailed
+    from fpse_lab.acquire.tasks import NotStableError
+    from fpse_lab.app.fit import EngineFit, fit_engine
+    from fpse_lab.app.identify import identify
+    from fpse_lab.app.lab import Lab
+    from fpse_lab.app.runs import open_run
+    from fpse_lab.app.setups import load_setup
+    from fpse_lab.app.stability import StabilityResult, Sweep, stability
+    from fpse_lab.app.summary import summary
     from fpse_lab.app.tec import TecReading, tec_list, tec_off, tec_read, tec_set
     from fpse_lab.errors import UserError
-    from fpse_lab.app.fit import EngineFit, fit_engine
-    from fpse_lab.app.stability import StabilityResult, Sweep, stability
-    from fpse_lab.app.identify import identify
-    from fpse_lab.app.runs import open_run
-    from fpse_lab.app.summary import summary
 
 __all__ = ["__version__", "plots", *_PUBLIC]
 

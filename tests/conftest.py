@@ -18,3 +18,4 @@ def pytest_addoption(parser):
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "hardware: needs a real instrument (given by --tec-resource / --daq-channel)")
+

@@ -198,7 +198,7 @@ def open_run(path: str | os.PathLike) -> Run:
             hot_end = HotEnd(tec.times(0, n), tec.fields[TEC_FIELD].read(0, n), f"/{TEC_STREAM}/{TEC_FIELD}")
         fmt = "fpse-lab run file" + (" (recovered copy of a killed run)" if reader.recovered_copy else "")
         return Run(path, format=fmt, channels=reader.channels, events=reader.events, status=reader.status,
-                   attrs=reader.attrs, reader=reader, hot_end=hot_end)
+                   attrs=reader.attrs, reader=reader, hot_end=hot_end, notes=_probe_notes(reader.attrs))
     except BaseException:
         reader.close()
         raise
@@ -242,3 +242,16 @@ def expand_inputs(inputs) -> tuple[list[Path], list[str]]:
             if q not in files:
                 files.append(q)
     return files, problems
+
+
+def _probe_notes(attrs: Mapping) -> list[str]:
+    """What the recording counted of the probe's samples it could not use (run attributes
+    ``probe_out_of_range_samples``: outside the calibration chart, NaN displacement;
+    ``probe_rail_samples``: on the ADC's rails, clipped)."""
+    notes = []
+    lost, railed = int(attrs.get("probe_out_of_range_samples", 0) or 0), int(attrs.get("probe_rail_samples", 0) or 0)
+    if lost:
+        notes.append(f"{lost} probe sample(s) fell outside the calibration chart (recorded as NaN displacement)")
+    if railed:
+        notes.append(f"{railed} probe sample(s) sat on the ADC's rails (the input was clipped)")
+    return notes

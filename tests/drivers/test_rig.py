@@ -4,6 +4,8 @@ identities and the coerced sample rate."""
 
 from pathlib import Path
 
+import json
+
 import h5py
 import numpy as np
 import pytest
@@ -62,7 +64,12 @@ def test_injected_tec_fault_through_a_recording(kind, status, tmp_path, captured
         assert x.size >= FAULT_AT_S * 1000 and np.all(np.isfinite(x[:2900]))  # recorded before the fault: kept
     else:
         assert "error" not in kinds and x.size == DURATION_S * 1000
+        retry = kinds.index("tec_retry")  # the survived retry is an event of the run, at the fault
+        assert times[retry] == pytest.approx(FAULT_AT_S, abs=0.6)
     assert np.all(np.abs(temperature - 315.0) < 0.5)  # no fault value was ever recorded as a temperature
+    with h5py.File(path, "r") as f:
+        instruments = json.loads(f.attrs["metadata_json"])["instruments"]
+    assert instruments["tec"]["serial"] == "052518" and instruments["daq"]["sample_rate_hz"] == 1000.0
 
 
 def test_survived_retries_are_incidents(tmp_path):

@@ -5,7 +5,7 @@ import dataclasses
 import logging
 
 import pytest
-from conftest import RecordingTransport, make_controller
+from tec_doubles import RecordingTransport, make_controller
 
 from drivers.errors import CommError, ConfigError, DriverError, IdentityError, LimitError, TecFault
 from drivers.tec import ARROYO, ILX, THORLABS, TECController, TECEmulator, TECState

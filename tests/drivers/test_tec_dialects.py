@@ -4,7 +4,7 @@ emulator, then through pyvisa-sim device files) and an emulator as forgiving as 
 import dataclasses
 
 import pytest
-from conftest import make_controller
+from tec_doubles import make_controller
 
 from drivers.errors import DriverError
 from drivers.tec import ARROYO, DIALECTS, ILX, THORLABS, TECController, TECEmulator

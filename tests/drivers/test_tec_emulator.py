@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import FakeClock
+from tec_doubles import FakeClock
 
 from drivers.errors import ConfigError, DriverError
 from drivers.tec import ARROYO, THORLABS, HotEndPlant, LoopbackTransport, TECController, TECEmulator

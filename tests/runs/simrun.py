@@ -14,6 +14,8 @@ import time
 
 import numpy as np
 
+from fpse_lab.runs.writer import RunWriter
+
 RATE_HZ = 10_000.0
 BLOCK_S = 0.1
 SETUP_TEXT = "name: bench-rig\n# probe calibration: Philtec D63, µm side\nsample_rate_hz: 10000\n"
@@ -105,7 +107,6 @@ def run_docs(seconds: float = 1.0, rate_hz: float = RATE_HZ, status: str = "comp
 
 
 def main(path: str, seconds: float) -> None:
-    from fpse_lab.runs.writer import RunWriter
 
     def on_sigterm(signum, frame):
         raise KeyboardInterrupt
@@ -131,3 +132,24 @@ def main(path: str, seconds: float) -> None:
 
 if __name__ == "__main__":
     main(sys.argv[1], float(sys.argv[2]) if len(sys.argv) > 2 else float("inf"))
+
+
+def write_run(path: Path, docs: list[dict]) -> Path:
+    with RunWriter(path) as writer:
+        for doc in docs:
+            writer(doc)
+    return path
+
+
+def set_superblock_flags(path: Path, flags: int) -> None:
+    """Make a closed file look as if its writer died with these file-consistency flags set."""
+    import struct
+
+    from fpse_lab.runs.recover import lookup3, read_superblock
+
+    sb = read_superblock(path)
+    body = bytearray(sb.raw[:-4])
+    body[11] = flags
+    with open(path, "r+b") as fh:
+        fh.seek(sb.offset)
+        fh.write(bytes(body) + struct.pack("<I", lookup3(bytes(body))))

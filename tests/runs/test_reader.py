@@ -4,7 +4,7 @@ import h5py
 import numpy as np
 import pytest
 import simrun
-from conftest import set_superblock_flags
+from simrun import set_superblock_flags
 
 from fpse_lab.errors import UserError
 from fpse_lab.runs.reader import open_run, write_analysis

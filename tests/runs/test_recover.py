@@ -5,7 +5,7 @@ from datetime import datetime, timedelta
 
 import h5py
 import pytest
-from conftest import set_superblock_flags
+from simrun import set_superblock_flags
 
 from fpse_lab.errors import UserError
 from fpse_lab.runs.recover import clear_consistency_flags, lookup3, read_superblock, recover_run

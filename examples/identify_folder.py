@@ -19,12 +19,14 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def record_two_runs(folder: Path) -> None:
-    """Two short config2 runs on the simulated rig, each with the setup's two plucks."""
+    """Two short config2 runs on the simulated rig, each with two plucks."""
     setup = fl.load_setup(ROOT / "configs" / "config2.yaml")
     for i, seed in enumerate((1, 2)):
         with fl.Lab.open(setup, output=folder / f"config2-{i}.h5", pace=False, seed=seed) as lab:
             lab.tec.set(setup.tec.setpoint_c)
-            lab.record(seconds=18.0)
+            for _ in range(2):
+                lab.pluck(amplitude_m=0.002)
+                lab.record(seconds=4.0)
 
 
 def main(argv: list[str] | None = None) -> dict:

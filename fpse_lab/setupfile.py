@@ -256,7 +256,10 @@ class TecFaultSpec(Strict):
 class Sim(Strict):
     seed: int | None = Field(0, description="noise seed of the simulated instruments; null: a fresh seed for every run "
                                             "(the seed used is stored in the run's metadata)")
-    plucks: list[Pluck] = [Pluck(time_s=1.0, amplitude_m=0.002)]
+    plucks: list[Pluck] = Field([Pluck(time_s=1.0, amplitude_m=0.002)],
+                                description="when the simulated finger plucks the piston in a plain recording "
+                                            "(fpse-lab record without a profile); profiles, sweeps and Lab scripts "
+                                            "pluck with their own steps")
     noise_v_rms: NonNegative = Field(0.002, description="probe + DAQ noise, V rms")
     adc_range_v: tuple[float, float] = (-10.0, 10.0)
     adc_bits: Annotated[int, Field(ge=8, le=32)] = 16
@@ -297,7 +300,10 @@ class WaitStep(Strict):
 
 
 # Defaults of a temperature sweep (the `sweep` step, `fpse-lab sweep`, `Lab.sweep`); docs/run-file.md has the times they give.
-SWEEP_RATE_C_PER_MIN = 60.0
+#: A ramp runs at most this fraction of ``tec.max_rise_c_per_min``: the controller follows a ramp
+#: with some overshoot of its rate, which must not trip the run's own runaway guard.
+RAMP_RATE_MARGIN = 0.75
+SWEEP_RATE_C_PER_MIN = 30.0  # half the configs' max_rise_c_per_min (a ramp runs at most 0.75 of it)
 SWEEP_SETTLE_WITHIN_C = 0.5
 SWEEP_SETTLE_FOR_S = 10.0
 SWEEP_TIMEOUT_S = 1800.0
@@ -385,6 +391,11 @@ class Setup(Strict):
             for t in step.temperatures_c if isinstance(step, SweepStep) else ():
                 if not lim.min_c <= t <= lim.max_c:
                     raise ValueError(f"profile step {i}: sweep temperature {t} is outside tec limits [{lim.min_c}, {lim.max_c}]")
+            rise = self.tec.max_rise_c_per_min
+            if isinstance(step, (RampStep, SweepStep)) and rise is not None and step.rate_c_per_min > RAMP_RATE_MARGIN * rise:
+                raise ValueError(f"profile step {i}: rate_c_per_min {step.rate_c_per_min:g} is above {RAMP_RATE_MARGIN:g} x "
+                                 f"tec.max_rise_c_per_min = {RAMP_RATE_MARGIN * rise:g} C/min (the controller's "
+                                 f"overshoot would trip the runaway guard)")
         return self
 
 

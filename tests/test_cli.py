@@ -154,7 +154,7 @@ def test_killed_run_keeps_samples_and_recovers(tmp_path, capsys):
 
 def test_record_runs_the_setups_profile_until_it_ends(tmp_path, capsys):
     setup = tmp_path / "profile.yaml"
-    setup.write_text(CONFIG2.read_text() + "\nprofile:\n  - {step: ramp, to_c: 317, rate_c_per_min: 60}\n"
+    setup.write_text(CONFIG2.read_text() + "\nprofile:\n  - {step: ramp, to_c: 317, rate_c_per_min: 30}\n"
                      "  - {step: pluck}\n  - {step: wait, seconds: 2}\n")
     out = tmp_path / "p.h5"
     code, stdout, err = run_cli(capsys, "record", "--setup", setup, "--no-pace", "--output", out)
@@ -162,7 +162,7 @@ def test_record_runs_the_setups_profile_until_it_ends(tmp_path, capsys):
     with h5py.File(out, "r") as f:
         kinds = [k.decode() for k in f["events"]["kind"]]
         assert kinds.count("step") == 3 and f.attrs["status"] == "complete"
-        assert f["channels/time"][-1] == pytest.approx(2.0 + 0.3 + 2.0 + 1e-3, abs=0.01)  # ramp 2 s, pluck, wait 2 s
+        assert f["channels/time"][-1] == pytest.approx(4.0 + 0.3 + 2.0 + 1e-3, abs=0.01)  # ramp 4 s, pluck, wait 2 s
     code, stdout, err = run_cli(capsys, "record", "--setup", setup, "--no-pace", "--output", tmp_path / "q.h5",
                                 "--duration", 1)
     assert code == 0

@@ -20,7 +20,7 @@ def test_heat_soak_pluck(tmp_path, capsys):
     from fpse_lab.runs.reader import open_run
 
     with open_run(lab.outcome.path) as run:
-        assert [e.kind for e in run.events].count("pluck") == 4  # the setup's two and the example's two
+        assert [e.kind for e in run.events].count("pluck") == 2  # the example's two (a script plucks for itself)
     assert "stable at" in capsys.readouterr().out
 
 
@@ -31,10 +31,6 @@ def test_temperature_sweep(tmp_path, capsys):
 
 
 def test_identify_a_folder(tmp_path, capsys):
-    try:
-        fl.identify  # noqa: B018  (engineer "data" is building fl.identify)
-    except AttributeError:
-        pytest.skip("fl.identify is not in this branch yet")
     results = run_example("identify_folder.py", str(tmp_path), "--quick")
     assert len(results) == 2
     for result in results.values():

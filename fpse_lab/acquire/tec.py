@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from ..setupfile import RAMP_RATE_MARGIN
 from .loop import RunFailed
 from .safety import heater_off
 from .tasks import Ramp, Stable
@@ -12,6 +13,10 @@ if TYPE_CHECKING:
     from drivers.tec.controller import TECState
 
     from .session import Session
+
+#: ``set`` to a setpoint more than this above the hot end, with a rise limit in the setup, heats
+#: along a ramp at half that limit instead of at full power (which would trip the guard).
+SET_RAMP_ABOVE_C = 5.0
 
 
 class TEC:
@@ -64,6 +69,10 @@ class TEC:
         float
             The setpoint read back from the controller, C.
 
+        With ``tec.max_rise_c_per_min`` in the setup, a setpoint more than 5 C above the hot end
+        is approached along a ramp at half that rate (full power would heat faster than the run's
+        runaway guard allows); the call then returns when the setpoint is reached.
+
         Raises
         ------
         drivers.errors.LimitError
@@ -76,6 +85,14 @@ class TEC:
         >>> lab.tec.set(60.0)  # doctest: +SKIP
         60.0
         """
+        max_rise = self._s._setup.tec.max_rise_c_per_min
+        if max_rise is not None:
+            self._s._check_setpoint(temperature_c)
+            now = self._s._tec_call("set", {"setpoint_c": temperature_c}, lambda tec: tec.temperature_c())
+            if temperature_c > now + SET_RAMP_ABOVE_C:  # full power would rise faster than the setup allows
+                self.ramp(temperature_c, 0.5 * max_rise)
+                return self._s._tec_call("set", {"setpoint_c": temperature_c}, lambda tec: tec.setpoint_c())
+
         def call(tec):
             readback = tec.set_setpoint_c(temperature_c)
             if not tec.output_on():
@@ -103,12 +120,18 @@ class TEC:
         Raises
         ------
         ValueError
-            ``to_c`` outside the limits, or a rate that is not a positive number.
+            ``to_c`` outside the limits, a rate that is not a positive number, or one above
+            0.75 x ``tec.max_rise_c_per_min``.
         RunFailed
             The run failed during the ramp (an instrument fault, a write error).
         """
         to_c, rate = float(to_c), float(rate_c_per_min)
         self._s._check_setpoint(to_c)
+        max_rise = self._s._setup.tec.max_rise_c_per_min
+        if max_rise is not None and rate > RAMP_RATE_MARGIN * max_rise:
+            raise ValueError(f"ramp rate {rate:g} C/min is too close to tec.max_rise_c_per_min = {max_rise:g} C/min: "
+                             f"the controller's overshoot would trip the runaway guard; ramp at most "
+                             f"{RAMP_RATE_MARGIN * max_rise:g} C/min")
         core = self._s._core
 
         def start(tec):

@@ -61,7 +61,8 @@ class Lab(Session):
 
     @classmethod
     def open(cls, setup: Setup, output: str | os.PathLike | None = None, *, pace: bool = True, seed: int | None = None,
-             progress: Callable[[Progress], None] | None = None, ask_pluck: Callable[[], None] | None = None) -> Lab:
+             progress: Callable[[Progress], None] | None = None, ask_pluck: Callable[[], None] | None = None,
+             scheduled_plucks: bool = False) -> Lab:
         """Build the setup's rig, create the run file and start acquiring.
 
         Parameters
@@ -80,6 +81,9 @@ class Lab(Session):
             Called with a ``Progress`` while calls wait.
         ask_pluck : callable, optional
             Called when the lab rig needs a pluck by hand (default: nothing is printed).
+        scheduled_plucks : bool
+            Let the simulated finger also pluck at the setup's ``sim.plucks`` times (what a plain
+            ``fpse-lab record`` does). Default False: a script plucks with ``lab.pluck``.
 
         Returns
         -------
@@ -103,8 +107,10 @@ class Lab(Session):
         used = setup.sim.seed if seed is None else _seed(seed)
         if used is None:
             used = secrets.randbits(32)
-        rig_setup = setup if used == setup.sim.seed else setup.model_copy(
-            update={"sim": setup.sim.model_copy(update={"seed": used})})
+        sim_update = {} if used == setup.sim.seed else {"seed": used}
+        if not scheduled_plucks and setup.sim.plucks:
+            sim_update["plucks"] = []
+        rig_setup = setup.model_copy(update={"sim": setup.sim.model_copy(update=sim_update)}) if sim_update else setup
         text, source = setup_text(setup)
         return cls._begin(setup, setup_text=text, setup_path=source, path=path, pace=pace, progress=progress,
                           ask_pluck=ask_pluck, metadata={"seed": used}, rig_setup=rig_setup)

@@ -250,8 +250,9 @@ def _steps(rows: list[dict]) -> list[dict]:
                 "regimes": sorted({r["regime"] for r in members}),
                 "self_oscillating": any(r["regime"] == "limit_cycle" for r in members),
                 "runs": sorted({r["run"] or r["source"] for r in members})}
-        for key, se_key in (("zeta", "zeta_stderr"), ("fn_hz", "fn_stderr_hz")):
-            pairs = [(r[key], r[se_key]) for r in members if r[key] is not None and r[se_key]]
+        modal = [r for r in members if r["regime"] in ("decay", "growing")]  # the mode itself; a limit
+        for key, se_key in (("zeta", "zeta_stderr"), ("fn_hz", "fn_stderr_hz")):  # cycle is listed, not averaged in
+            pairs = [(r[key], r[se_key]) for r in modal if r[key] is not None and r[se_key]]
             if len(pairs) == 1:
                 step[key], step[se_key], step[f"{key}_chi2_dof"] = pairs[0][0], pairs[0][1], None
             elif pairs:

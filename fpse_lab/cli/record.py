@@ -59,12 +59,13 @@ def run_duration(setup, duration: float | None) -> float | None:
     return duration
 
 
-def open_lab(args, setup):
-    """The ``Lab`` of a recording command, its path announced on stderr as soon as the file exists."""
+def open_lab(args, setup, scheduled_plucks: bool = False):
+    """The ``Lab`` of a recording command, its path announced on stderr as soon as the file exists;
+    ``scheduled_plucks``: the simulated finger plucks at the setup's ``sim.plucks`` (plain recordings)."""
     from ..app.lab import Lab
 
     lab = Lab.open(setup, output=args.output, pace=not args.no_pace, seed=args.seed, progress=args.progress,
-                   ask_pluck=_ask_pluck)
+                   ask_pluck=_ask_pluck, scheduled_plucks=scheduled_plucks)
     print(f"recording to {lab.path}", file=sys.stderr, flush=True)
     return lab
 
@@ -86,7 +87,7 @@ def report(outcome, what: str = "run") -> int:
     return 0
 
 
-def run(args, setup, body, what: str = "run") -> int:
+def run(args, setup, body, what: str = "run", scheduled_plucks: bool = False) -> int:
     """Open a Lab, run ``body(lab)`` in it, report how it ended (the run records every failure itself).
 
     SIGTERM is a Ctrl-C here: the first of either interrupts the run, every later one is
@@ -101,7 +102,7 @@ def run(args, setup, body, what: str = "run") -> int:
         with progress_reporter(sys.stderr) as progress:
             args.progress = progress
             try:
-                lab = open_lab(args, setup)
+                lab = open_lab(args, setup, scheduled_plucks)
             except KeyboardInterrupt:
                 print(f"error: {what} interrupted while starting; the heater was switched off", file=sys.stderr)
                 return EXIT_ABORTED
@@ -127,7 +128,8 @@ def cmd_record(args) -> int:
 
     setup = load_setup(args.setup)
     duration = run_duration(setup, args.duration)
-    return run(args, setup, lambda lab: run_setup(lab, setup, args.duration if setup.profile else duration))
+    return run(args, setup, lambda lab: run_setup(lab, setup, args.duration if setup.profile else duration),
+               scheduled_plucks=not setup.profile)
 
 
 def _ask_pluck() -> None:
@@ -141,4 +143,4 @@ def cmd_simulate(args) -> int:
     setup = simulated(load_setup(args.setup))
     duration = run_duration(setup, args.duration)
     args.no_pace = True
-    return run(args, setup, lambda lab: run_setup(lab, setup, duration), "simulation")
+    return run(args, setup, lambda lab: run_setup(lab, setup, duration), "simulation", scheduled_plucks=not setup.profile)

@@ -6,4 +6,14 @@ is a bug and keeps its traceback.
 
 
 class UserError(Exception):
-    """A problem with the user's input; the message names the file, field and value."""
+    """A problem with the user's input; the message names the file, field and value.
+
+    Examples
+    --------
+    >>> import fpse_lab as fl
+    >>> try:
+    ...     fl.load_setup("no/such/setup.yaml")
+    ... except fl.UserError as exc:
+    ...     print(exc)
+    no/such/setup.yaml: setup file not found
+    """

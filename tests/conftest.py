@@ -19,3 +19,30 @@ def pytest_addoption(parser):
 def pytest_configure(config):
     config.addinivalue_line("markers", "hardware: needs a real instrument (given by --tec-resource / --daq-channel)")
 
+
+
+# mypy over the public API takes several seconds: it starts in a second process as soon as the
+# tests are collected (the other core works while the suite runs) and the test collects it.
+_MYPY: dict = {}
+
+
+def pytest_collection_finish(session):
+    if any(item.name == "test_the_public_api_type_checks" for item in session.items):
+        import subprocess
+        import sys
+        import tempfile
+        from pathlib import Path
+
+        root = Path(__file__).parents[1]
+        cache = tempfile.mkdtemp(prefix="fpse-lab-mypy-")
+        _MYPY["proc"] = subprocess.Popen([sys.executable, "-m", "mypy", "--cache-dir", cache], cwd=root,
+                                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+@pytest.fixture
+def mypy_run():
+    def collect():
+        proc = _MYPY["proc"]
+        out, _ = proc.communicate(timeout=300)
+        return out, proc.returncode
+    return collect

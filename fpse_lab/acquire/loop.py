@@ -45,7 +45,30 @@ Emit = Callable[[dict], None]
 
 
 class RunFailed(RuntimeError):
-    """The run has failed (an instrument fault, a write error, ...) and is ending 'failed'; see ``__cause__``."""
+    """The run has failed (an instrument fault, a write error, ...) and is ending 'failed'; see ``__cause__``.
+
+    Every later call of the ``Lab`` raises it too; leaving the ``with`` block ends the run
+    ``failed`` with the heater off, whatever the script does with the exception.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import fpse_lab as fl
+    >>> text = pathlib.Path("configs/config2.yaml").read_text().replace(
+    ...     "sim:", "sim:\\n  tec_faults: [{time_s: 0.2, kind: sensor_open}]", 1)
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "fault.yaml"
+    >>> _ = path.write_text(text)
+    >>> with fl.Lab.open(fl.load_setup(path), output=path.with_suffix(".h5"), pace=False) as lab:
+    ...     lab.tec.set(315.0)
+    ...     try:
+    ...         lab.record(seconds=1.0)
+    ...     except fl.RunFailed as exc:
+    ...         print(type(exc.__cause__).__name__)
+    315.0
+    TecFault
+    >>> lab.outcome.status, lab.outcome.heater_off
+    ('failed', True)
+    """
 
 
 def utc_now() -> str:

@@ -31,7 +31,24 @@ class Reading(Protocol):
 
 
 class NotStableError(RuntimeError):
-    """The hot end did not settle within the band in the time allowed."""
+    """The hot end did not settle within the band in the time allowed.
+
+    Raised by ``lab.tec.wait_stable``; uncaught, it ends the run ``failed`` (heater off).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import fpse_lab as fl
+    >>> out = pathlib.Path(tempfile.mkdtemp()) / "soak.h5"
+    >>> with fl.Lab.open(fl.load_setup("configs/config2.yaml"), output=out, pace=False) as lab:
+    ...     lab.tec.set(315.0)
+    ...     try:
+    ...         lab.tec.wait_stable(within_c=0.001, for_s=5.0, timeout_s=1.0)
+    ...     except fl.NotStableError:
+    ...         print("not stable")
+    315.0
+    not stable
+    """
 
 
 class Task:

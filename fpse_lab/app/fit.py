@@ -184,6 +184,11 @@ class EngineFit:
         Of that fit (residual RMS in m).
     channels : mapping of str to ChannelFit
         Every channel's single-decay and joint fits.
+
+    Examples
+    --------
+    See :func:`fit_engine`; ``fit.parameters["linear_damping"].value``, ``fit.r2``,
+    ``fit.to_dict()`` and ``fit.text()`` (what ``identify --fit`` prints).
     """
 
     run: str | None

@@ -25,7 +25,7 @@ import re
 import secrets
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 from ..acquire.loop import Progress
 from ..acquire.session import Session
@@ -107,7 +107,7 @@ class Lab(Session):
         used = setup.sim.seed if seed is None else _seed(seed)
         if used is None:
             used = secrets.randbits(32)
-        sim_update = {} if used == setup.sim.seed else {"seed": used}
+        sim_update: dict[str, Any] = {} if used == setup.sim.seed else {"seed": used}
         if not scheduled_plucks and setup.sim.plucks:
             sim_update["plucks"] = []
         rig_setup = setup.model_copy(update={"sim": setup.sim.model_copy(update=sim_update)}) if sim_update else setup

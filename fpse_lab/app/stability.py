@@ -518,6 +518,13 @@ class StabilityResult:
     curves : mapping of str to ModeCurves
         The modes over the hot-end temperature (degC, over the range that matters: cold end to
         the TEC's limit, the onset or the setup's T_h) and the load damping, for the figure.
+
+    Examples
+    --------
+    >>> import fpse_lab as fl
+    >>> study = fl.stability(fl.load_setup("configs/config2.yaml"))
+    >>> study.onset_c is None, [(m.name, round(m.natural_frequency_hz, 2)) for m in study.modes if m.oscillatory]
+    (True, [('piston', 5.6), ('displacer', 3.11)])
     """
 
     setup: str

@@ -28,7 +28,27 @@ from ..setupfile import load_setup
 class TecReading:
     """One reading of a TEC controller, as ``fpse-lab tec read`` prints it.
 
-    ``temperature_c`` is None when the sensor is faulted (its flag is in ``condition``).
+    Attributes
+    ----------
+    temperature_c : float or None
+        The hot end, C; None when the sensor is faulted (its flag is in ``condition``).
+    setpoint_c : float
+    output_on : bool
+    current_a, voltage_v : float
+        The output's current (A) and voltage (V).
+    mode : str
+        The control mode (``T``: constant temperature).
+    condition : tuple of str
+        The condition register decoded (``sensor_open``, ``output_on``, ...).
+    identity, serial, dialect, resource : str
+        ``*IDN?``, the serial number in it, the command set, where it was reached.
+
+    Examples
+    --------
+    >>> import fpse_lab as fl
+    >>> r = fl.tec_read("configs/config2.yaml")
+    >>> r.dialect, r.mode, round(r.temperature_c), "output_on" in r.condition
+    ('arroyo', 'T', 315, True)
     """
 
     temperature_c: float | None
@@ -141,6 +161,16 @@ def tec_set(setup_path: str | Path, temperature_c: float, on: bool = False) -> T
     LimitError
         The setpoint is refused. TecFault: the instrument reports a fault (its flags).
         DriverError: a setting did not read back. UserError: a bad setup.
+
+    Examples
+    --------
+    >>> import fpse_lab as fl
+    >>> fl.tec_set("configs/config2.yaml", 300.0).setpoint_c
+    300.0
+    >>> fl.tec_set("configs/config2.yaml", 348.0)
+    Traceback (most recent call last):
+    ...
+    drivers.errors.LimitError: setpoint 348 C is within 5 C (tec.setpoint_margin_c) of the high-temperature trip max_c = 350 C
     """
     setup, tec = _open(setup_path, setpoint_c=temperature_c, drive=True)
     try:
@@ -162,10 +192,26 @@ def tec_set(setup_path: str | Path, temperature_c: float, on: bool = False) -> T
 def tec_off(setup_path: str | Path) -> TecReading:
     """Switch the TEC output off and check that it reads back off.
 
+    Parameters
+    ----------
+    setup_path : str or Path
+        The setup file naming the controller.
+
+    Returns
+    -------
+    TecReading
+        A reading after switching off.
+
     Raises
     ------
     DriverError
         The output could not be verified off: the heater may still be on.
+
+    Examples
+    --------
+    >>> import fpse_lab as fl
+    >>> fl.tec_off("configs/config2.yaml").output_on
+    False
     """
     _, tec = _open(setup_path)
     try:
@@ -179,18 +225,34 @@ def tec_off(setup_path: str | Path) -> TecReading:
 def tec_list(visa_library_spec: str | None = None, timeout_ms: int = 300) -> list[dict]:
     """The VISA resources and serial ports found, with their ``*IDN?`` where they answer.
 
+    Without a VISA library (neither NI-VISA nor pyvisa-py installed, and none given) the
+    serial ports are asked directly, with each dialect's baud rate and terminators.
+
     Parameters
     ----------
     visa_library_spec : str, optional
-        The VISA backend (``"@py"``, ``"file.yaml@sim"``); default: the system's.
+        The VISA backend (``"@py"``, ``"file.yaml@sim"``); default: the system's, if any.
     timeout_ms : int
         How long each resource may take to answer.
 
     Returns
     -------
     list of dict
-        ``{"resource", "identity", "dialect"}`` each (``identity`` None when it did not answer;
-        ``dialect`` the dialect whose identity pattern it matches, or None).
+        ``{"resource", "identity", "dialect", "via"}`` each (``identity`` None when it did not
+        answer; ``dialect`` the dialect whose identity pattern it matches, or None; ``via``
+        ``"visa"`` or ``"serial"``).
+
+    Raises
+    ------
+    DriverError
+        ``visa_library_spec`` was given and cannot be opened.
+
+    Examples
+    --------
+    >>> import fpse_lab as fl
+    >>> from drivers.tec.transport import pyvisa_sim_library
+    >>> [(r["resource"], r["dialect"]) for r in fl.tec_list(pyvisa_sim_library("arroyo"))][:2]
+    [('ASRL1::INSTR', 'arroyo'), ('ASRL2::INSTR', 'arroyo')]
     """
     import pyvisa
     from serial.tools import list_ports
@@ -199,19 +261,48 @@ def tec_list(visa_library_spec: str | None = None, timeout_ms: int = 300) -> lis
     try:
         rm = pyvisa.ResourceManager(visa_library(visa_library_spec) or "")
     except (OSError, ValueError, pyvisa.errors.Error) as exc:
-        raise DriverError(f"cannot open the VISA library {visa_library_spec or '(system default)'!r}: {exc}") from exc
-    try:
-        names = list(rm.list_resources())
-    except pyvisa.errors.Error:
-        names = []
+        if visa_library_spec:
+            raise DriverError(f"cannot open the VISA library {visa_library_spec!r}: {exc}") from exc
+        rm = None  # no VISA on this machine: ask the serial ports directly
+    names: list[str] = []
+    if rm is not None:
+        try:
+            names = list(rm.list_resources())
+        except pyvisa.errors.Error:
+            names = []
     ports = [] if visa_library_spec and visa_library_spec.endswith("@sim") else [p.device for p in list_ports.comports()]
     for name in names:
-        found.append(_probe_visa(rm, name, timeout_ms))
+        found.append({**_probe_visa(rm, name, timeout_ms), "via": "visa"})
     for port in ports:
         if not any(port in item["resource"] for item in found):
-            found.append({"resource": port, "identity": None, "dialect": None})
-    rm.close()
+            found.append({**_probe_serial(port, timeout_ms), "via": "serial"})
+    if rm is not None:
+        rm.close()
     return found
+
+
+def _probe_serial(port: str, timeout_ms: int) -> dict:
+    """``*IDN?`` on a serial port with each dialect's baud rate and terminators (no VISA)."""
+    from drivers.tec.transport import SerialTransport
+
+    last = None
+    for dialect in DIALECTS.values():
+        try:
+            link = SerialTransport(port, baud_rate=dialect.baud_rate, read_termination=dialect.read_termination,
+                                   write_termination=dialect.write_termination, timeout_s=timeout_ms / 1000)
+        except DriverError:
+            break  # the port cannot be opened at all
+        try:
+            identity = link.query("*IDN?").strip()
+        except DriverError:
+            continue
+        finally:
+            link.close()
+        last = identity or last
+        match = next((d.name for d in DIALECTS.values() if d.identity_matches(identity)), None)
+        if match is not None:
+            return {"resource": port, "identity": identity, "dialect": match}
+    return {"resource": port, "identity": last, "dialect": None}
 
 
 def _probe_visa(rm, name: str, timeout_ms: int) -> dict:

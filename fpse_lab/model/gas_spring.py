@@ -374,7 +374,7 @@ def simulate(
     fc: float = 0.0,
     eps: Sequence[float] = (0.0, 0.0, 0.0),
     coefficients: str | Coefficients = "appendix_c",
-    t_eval: None | int | Sequence[float] = None,
+    t_eval: None | int | Sequence[float] | np.ndarray = None,
     rtol: float = 1e-9,
     atol: float = 1e-11,
     method: str = "DOP853",

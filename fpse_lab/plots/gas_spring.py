@@ -64,11 +64,10 @@ def root_locus_figure(
 ) -> Figure:
     """Root locus of eq. 3.9 (Fig. 3.2: vary fl in [-1, 0] at kp = 0; Fig. 3.3: vary kp in
     [0, 1] at fl = 0), colour-coded by the varied parameter, with the Hopf point marked."""
-    if values is None:
-        values = np.linspace(-1.0, 0.0, 101) if vary == "fl" else np.linspace(0.0, 1.0, 101)
-    values = np.asarray(values, dtype=float)
+    grid = (np.linspace(-1.0, 0.0, 101) if vary == "fl" else np.linspace(0.0, 1.0, 101)) if values is None \
+        else np.asarray(values, dtype=float)
     fig, ax = _figure()
-    sc = _draw_locus(ax[0, 0], vary, values, kp, fl, coefficients)
+    sc = _draw_locus(ax[0, 0], vary, grid, kp, fl, coefficients)
     fig.colorbar(sc, ax=ax[0, 0], label=vary)
     caption(fig, f"Root locus, eq. 3.9 ({gs.get_coefficients(coefficients).name} coefficients)")
     return fig
@@ -80,13 +79,13 @@ def root_locus_panels_figure(
     coefficients="appendix_c",
 ) -> Figure:
     """Fig. 3.4: root loci for fl in [-1, 0] at several kp (2 x 2 panels by default)."""
-    values = np.linspace(-1.0, 0.0, 101) if values is None else np.asarray(values, dtype=float)
+    grid = np.linspace(-1.0, 0.0, 101) if values is None else np.asarray(values, dtype=float)
     n = len(kp_values)
     ncols = 2 if n > 1 else 1
     nrows = int(np.ceil(n / ncols))
     fig, axes = _figure(nrows, ncols, size=(9, 3.6 * nrows))
     for ax, kp in zip(axes.ravel(), kp_values):
-        sc = _draw_locus(ax, "fl", values, kp, 0.0, coefficients)
+        sc = _draw_locus(ax, "fl", grid, kp, 0.0, coefficients)
     for ax in axes.ravel()[n:]:
         ax.set_visible(False)
     fig.colorbar(sc, ax=axes.ravel()[:n].tolist(), label="fl (load)")

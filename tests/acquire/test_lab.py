@@ -33,7 +33,7 @@ def test_the_issue_example_runs_and_records_each_call(tmp_path):
     out = tmp_path / "lab.h5"
     with fl.Lab.open(setup, output=out, pace=False) as lab:
         assert lab.tec.set(60.0) == 60.0 and lab.time_s == 0.0  # no time passes outside calls that take it
-        lab.tec.ramp(to_c=66.0, rate_c_per_min=60.0)
+        lab.tec.ramp(to_c=66.0, rate_c_per_min=30.0)
         t_ramped = lab.time_s
         waited = lab.tec.wait_stable(within_c=0.5, for_s=3.0, timeout_s=600.0)
         release = lab.pluck(amplitude_m=0.002)
@@ -42,7 +42,7 @@ def test_the_issue_example_runs_and_records_each_call(tmp_path):
         hot = lab.temperature_c
     o = lab.outcome
     assert (o.status, o.reason, o.heater_off, o.file_finished) == ("complete", "", True, True)
-    assert t_ramped == pytest.approx(6.0, abs=0.5)  # 6 C at 60 C/min, at the 0.5 s TEC poll
+    assert t_ramped == pytest.approx(12.0, abs=0.5)  # 6 C at 30 C/min, at the 0.5 s TEC poll
     ev = events(out)
     stable = [d for _, k, d in ev if k == "stable"][0]
     assert abs(stable["temperature_c"] - 66.0) <= 0.5 and stable["waited_s"] == waited >= 3.0
@@ -239,12 +239,12 @@ def test_a_sweep_records_each_point_and_decays_that_die_out(tmp_path):
 def test_profile_steps_from_yaml_are_lab_calls(tmp_path):
     text = CONFIG2.read_text().replace("    - {time_s: 1.0, amplitude_m: 0.002}\n    - {time_s: 11.0, amplitude_m: 0.002}\n",
                                        "    []\n").replace("  plucks:\n    []", "  plucks: []")
-    text += ("\nprofile:\n  - {step: ramp, to_c: 318, rate_c_per_min: 60}\n  - {step: soak, within_c: 1.0, for_s: 2}\n"
+    text += ("\nprofile:\n  - {step: ramp, to_c: 318, rate_c_per_min: 30}\n  - {step: soak, within_c: 1.0, for_s: 2}\n"
              "  - {step: pluck, amplitude_m: 0.0015}\n  - {step: wait, seconds: 2}\n"
              "  - {step: sweep, temperatures_c: '319:320:2', plucks: 1, settle_for_s: 1}\n")
     setup = parse_setup(text)
     assert [s.step for s in setup.profile] == ["ramp", "soak", "pluck", "wait", "sweep"]
-    assert setup.profile[4].temperatures_c == [319.0, 320.0] and setup.profile[4].rate_c_per_min == 60.0
+    assert setup.profile[4].temperatures_c == [319.0, 320.0] and setup.profile[4].rate_c_per_min == 30.0
     out = tmp_path / "p.h5"
     with fl.Lab.open(setup, output=out, pace=False) as lab:
         lab.tec.set(setup.tec.setpoint_c)

@@ -85,4 +85,4 @@ def test_wrong_instrument_and_list(tmp_path, capsys):
     code, out, err = run(capsys, "tec", "list", "--visa-library", f"{SIMS / 'ilx.yaml'}@sim", "--json")
     assert code == 0
     assert json.loads(out) == [{"resource": "ASRL1::INSTR", "identity": "ILX Lightwave,LDT-5948,59481287,01.02.06",
-                                "dialect": "ilx"}]
+                                "dialect": "ilx", "via": "visa"}]

@@ -169,3 +169,18 @@ def test_record_runs_the_setups_profile_until_it_ends(tmp_path, capsys):
     with h5py.File(tmp_path / "q.h5", "r") as f:
         assert f.attrs["reason"] == "duration reached during profile step 1/3 ramp"
         assert f["channels/x_p"].shape == (1000,)
+
+
+def test_a_bare_command_prints_the_usage_with_every_command(capsys):
+    code, out, err = run_cli(capsys)
+    assert code == 2 and out.startswith("usage: fpse-lab") and err == ""
+    for command in ("record", "sweep", "identify", "summary", "stability", "tec", "recover", "schema"):
+        assert f"    {command}" in out
+    assert "a day in the lab" in out  # --help speaks to users: what to run, and the exit codes
+
+
+def test_output_into_a_closed_pipe_is_no_traceback(tmp_path):
+    big = f"stability --setup {CONFIG2} --sweep hot_temperature_k=300:700:400 --json"  # 0.4 MB: beyond a pipe's buffer
+    shell = f"{sys.executable} -m fpse_lab {big} | head -c 10 > /dev/null"
+    proc = subprocess.run(["bash", "-o", "pipefail", "-c", shell], capture_output=True, text=True, timeout=60)
+    assert "Traceback" not in proc.stderr and proc.returncode == 0, proc.stderr

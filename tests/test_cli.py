@@ -179,8 +179,9 @@ def test_a_bare_command_prints_the_usage_with_every_command(capsys):
     assert "a day in the lab" in out  # --help speaks to users: what to run, and the exit codes
 
 
-def test_output_into_a_closed_pipe_is_no_traceback(tmp_path):
-    big = f"stability --setup {CONFIG2} --sweep hot_temperature_k=300:700:400 --json"  # 0.4 MB: beyond a pipe's buffer
-    shell = f"{sys.executable} -m fpse_lab {big} | head -c 10 > /dev/null"
-    proc = subprocess.run(["bash", "-o", "pipefail", "-c", shell], capture_output=True, text=True, timeout=60)
-    assert "Traceback" not in proc.stderr and proc.returncode == 0, proc.stderr
+def test_output_into_a_closed_pipe_is_no_traceback():
+    proc = subprocess.Popen([sys.executable, "-m", "fpse_lab", "schema"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    proc.stdout.close()  # the reader is gone before anything is written (`fpse-lab ... | head`)
+    err = proc.stderr.read()
+    assert proc.wait(timeout=60) == 0 and "Traceback" not in err and "Error" not in err, err

@@ -1,14 +1,19 @@
-"""RunWriter against raw h5py appends on the same layout.
+"""RunWriter (what `fpse-lab record` and `fl.Lab` write through) against the best plain h5py.
 
 Writes the same data (default 60 s at 10 kHz: time + 2 float64 channels, in 0.1 s blocks)
-through ``RunWriter`` and through plain h5py (SWMR, v110 format, the same chunked datasets,
-resize + assign per block, flush every 0.5 s), alternately in one process, and prints the
-median times and raw_time / writer_time (goal: >= 0.8), for two flush clocks:
+through ``RunWriter`` and through plain h5py as a competent user would write a crash-safe file
+(SWMR, v110 format, the same chunked datasets, blocks buffered in memory and appended with one
+resize per dataset at each flush, fields before time so a live reader never sees times without
+samples, flush every 0.5 s), alternately in one process, and prints the median times and
+raw_time / writer_time (goal: >= 0.8), for two flush clocks:
 
 - wall: both flush every 0.5 s of wall-clock time (time.monotonic).  Unpaced, the whole run
-  takes well under 0.5 s, so this mostly measures RunWriter's buffering.
-- data: both flush every 0.5 s of *data* time (every 5 blocks), as in a real-time run, where
-  RunWriter writes 5 blocks per resize and raw h5py one.
+  takes well under 0.5 s, so this measures a few large appends.
+- data: both flush every 0.5 s of *data* time (every 5 blocks), as in a real-time run.
+
+What RunWriter does beyond the baseline is what a run file needs: the start/descriptor/stop
+metadata, the events table, free-space and file-size checks before each flush, signals held
+during appends, and the reopen that records how the run ended.
 
     python benchmarks/run_writer.py [--seconds 60] [--rate 10000] [--repeats 5]
 """
@@ -75,16 +80,26 @@ def with_raw_h5py(path: Path, blocks, rate_hz: float, data_clock: bool) -> None:
         for ds in datasets[:-1]:
             ds.dims[0].attach_scale(datasets[-1])
         f.swmr_mode = True
+        pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+
+        def flush() -> None:
+            for k, ds in enumerate(datasets):  # x_p, probe_v, then time
+                values = np.concatenate([block[k] for block in pending])
+                n = ds.shape[0]
+                ds.resize((n + values.size,))
+                ds[n:] = values
+            pending.clear()
+            f.flush()
+
         last_flush = 0.0 if data_clock else time.monotonic()
         for t, x, v in blocks:
-            for ds, values in zip(datasets, (x, v, t)):
-                n = ds.shape[0]
-                ds.resize((n + len(values),))
-                ds[n:] = values
+            pending.append((x, v, t))
             now = t[-1] + 1 / rate_hz if data_clock else time.monotonic()
             if now - last_flush >= FLUSH_S:
-                f.flush()
+                flush()
                 last_flush = now
+        if pending:
+            flush()
 
 
 def main() -> None:

@@ -42,11 +42,11 @@ def free_disk_bytes(folder: str | os.PathLike) -> float:
 
 def room_bytes(folder: str | os.PathLike, file_size: int) -> tuple[float, str]:
     """How many bytes a file of ``file_size`` bytes in ``folder`` may still grow, and what limits it."""
-    by_limit = file_size_limit() - file_size
-    by_disk = free_disk_bytes(folder) - DISK_MARGIN_BYTES
+    limit, free = file_size_limit(), free_disk_bytes(folder)
+    by_limit, by_disk = limit - file_size, free - DISK_MARGIN_BYTES
     if by_limit <= by_disk:
-        return by_limit, f"the file-size limit (ulimit -f) of {file_size_limit() / KIB:.0f} KiB"
-    return by_disk, f"the free space on the disk ({free_disk_bytes(folder) / MIB:.1f} MiB free, {DISK_MARGIN_BYTES // MIB} MiB kept free)"
+        return by_limit, f"the file-size limit (ulimit -f) of {limit / KIB:.0f} KiB"
+    return by_disk, f"the free space on the disk ({free / MIB:.1f} MiB free, {DISK_MARGIN_BYTES // MIB} MiB kept free)"
 
 
 def chunk_growth(length: int, pending: int, chunk: int, itemsize: int) -> int:

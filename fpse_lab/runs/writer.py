@@ -159,11 +159,13 @@ def finish_run(f: h5py.File, status: str, reason: str, end_time: str) -> None:
                 group[name].attrs["t0_s"] = t0
 
 
-def append(ds: h5py.Dataset, values: np.ndarray) -> None:
-    """Grow a resizable 1-D dataset by ``values``."""
-    n = ds.shape[0]
+def append(ds: h5py.Dataset, values: np.ndarray, length: int | None = None) -> int:
+    """Grow a resizable 1-D dataset by ``values``; returns its new length. ``length``: its length
+    now, when the caller keeps count (asking HDF5 for a dataset's shape costs more than the write)."""
+    n = ds.shape[0] if length is None else length
     ds.resize((n + len(values),))
     ds[n:] = values
+    return n + len(values)
 
 
 def _attr_value(value):
@@ -218,17 +220,23 @@ class _StreamBuffer:
         # Fields before time, so a live reader never sees times without their samples.
         self.datasets = {name: group[name] for name in [*fields, "time"]}
         self.pending: dict[str, list[np.ndarray]] = {name: [] for name in self.datasets}
+        # The writer is the only one growing these datasets: it keeps their lengths and layout.
+        self.lengths = {name: ds.shape[0] for name, ds in self.datasets.items()}
+        self._layout = {name: (ds.chunks[0], ds.dtype.itemsize, ds.dtype) for name, ds in self.datasets.items()}
+        self._field_set = set(fields)
 
     def add(self, doc: dict) -> None:
-        times = np.array(doc["time"], dtype=np.float64)
+        """Buffer a block document. Its arrays are kept as they are until the next flush (no copy):
+        as in Bluesky's document model, a document is not changed after it was emitted."""
+        times = np.asarray(doc["time"], dtype=np.float64)
         data = doc["data"]
-        if times.ndim != 1 or set(data) != set(self.fields):
+        if times.ndim != 1 or data.keys() != self._field_set:
             raise ValueError(
                 f"block for stream {doc['stream']!r}: fields {sorted(data)} (expected {sorted(self.fields)}), "
                 f"time of shape {times.shape}"
             )
         for name in self.fields:
-            values = np.array(data[name], dtype=self.datasets[name].dtype)
+            values = np.asarray(data[name], dtype=self._layout[name][2])
             if values.shape != times.shape:
                 raise ValueError(
                     f"block for stream {doc['stream']!r}: field {name!r} has shape {values.shape}, time {times.shape}"
@@ -243,8 +251,8 @@ class _StreamBuffer:
     def growth_bytes(self, pending: int | None = None) -> int:
         """Bytes of chunks that writing ``pending`` samples (default: those buffered) allocates."""
         pending = self.pending_samples if pending is None else pending
-        return sum(space.chunk_growth(ds.shape[0], pending, ds.chunks[0], ds.dtype.itemsize)
-                   for ds in self.datasets.values())
+        return sum(space.chunk_growth(self.lengths[name], pending, chunk, itemsize)
+                   for name, (chunk, itemsize, _) in self._layout.items())
 
     def drop(self) -> int:
         """Forget the buffered blocks; returns how many samples were dropped."""
@@ -257,7 +265,7 @@ class _StreamBuffer:
         if not self.pending["time"]:
             return
         for name, ds in self.datasets.items():
-            append(ds, np.concatenate(self.pending[name]))
+            self.lengths[name] = append(ds, np.concatenate(self.pending[name]), self.lengths[name])
             self.pending[name].clear()
 
 
@@ -308,6 +316,7 @@ class RunWriter:
         self._keep_fd: int | None = os.dup(self._fd)
         self._streams: dict[str, _StreamBuffer] = {}
         self._events: list[tuple] = []
+        self._n_events = 0  # rows in /events (this writer is the only one adding them)
         self._last_flush = clock()
         self._handlers = {
             "start": self._start,
@@ -380,7 +389,7 @@ class RunWriter:
                 for stream in self._streams.values():
                     stream.write()
                 if self._events:
-                    append(self._h5["events"], np.array(self._events, dtype=EVENT_DTYPE))
+                    self._n_events = append(self._h5["events"], np.array(self._events, dtype=EVENT_DTYPE), self._n_events)
                     self._events.clear()
                 self._h5.flush()
         except Exception as exc:  # an I/O error inside HDF5: no further write may be tried
@@ -426,7 +435,7 @@ class RunWriter:
     def _events_growth(self) -> int:
         if not self._events:
             return 0
-        return space.chunk_growth(self._h5["events"].shape[0], len(self._events), EVENT_CHUNK, EVENT_DTYPE.itemsize)
+        return space.chunk_growth(self._n_events, len(self._events), EVENT_CHUNK, EVENT_DTYPE.itemsize)
 
     def _full_error(self, limit: str, dropped: int) -> RunFileFull:
         lost = f"; the last {dropped} samples could not be written" if dropped else ""

@@ -157,13 +157,14 @@ def test_a_signal_during_a_flush_arrives_after_it(tmp_path):
     real_append = __import__("fpse_lab.runs.writer", fromlist=["append"]).append
     calls = []
 
-    def append_then_signal(ds, values):
-        n = ds.shape[0]
+    def append_then_signal(ds, values, length=None):
+        n = ds.shape[0] if length is None else length
         ds.resize((n + len(values),))
         if not calls:
             os.kill(os.getpid(), signal.SIGINT)  # between the resize and the assignment
         calls.append(ds.name)
         ds[n:] = values
+        return n + len(values)
 
     import fpse_lab.runs.writer as writer_module
     writer_module.append = append_then_signal

@@ -4,47 +4,98 @@ A setup is a YAML file with ``name``, ``description``, ``engine`` (every physica
 the rig, SI units in the field names), ``sensor`` (the Philtec probe and how it is read),
 ``tec`` (the temperature controller), ``sim`` (what the simulated rig does) and
 ``duration_s``. Unknown keys, wrong types and out-of-range values are errors that name the
-file, the key and the value: ``load_setup`` raises ``UserError`` for all of them.
-``fpse-lab schema`` prints the JSON schema for editors.
+file, the line, the key and the value: ``load_setup`` raises ``UserError`` for all of them.
+``fpse-lab schema`` prints the JSON schema for editors; every property there has a
+description that names its unit.
+
+What a setup must be (docs/robustness.md lists every range and why):
+
+* **physical**: every number finite and inside a physical range (masses, lengths and volumes
+  of a bench-top engine, temperatures above 0 K and at most ``MAX_HOT_END_C`` for anything the
+  TEC drives, sample rates the backend reaches: ``MAX_SAMPLE_RATE_HZ`` for ``sim`` and
+  ``nidaqmx``, ``baud_rate / SERIAL_BITS_PER_SAMPLE`` for ``serial``), and consistent
+  across fields (min_c < max_c, the annulus, the probe's standoff and every pluck inside its
+  calibration, the ADC input range containing the probe's output range, profile temperatures
+  within the TEC limits, magnets that carry their piston);
+* **bounded as a file**: at most ``MAX_SETUP_BYTES``, read as a regular file only (not a
+  device, pipe or folder), YAML nesting at most ``MAX_YAML_DEPTH`` deep and at most
+  ``MAX_YAML_NODES`` nodes once aliases are expanded (no billion laughs), no duplicate keys;
+  error messages quote at most a short excerpt of a value.
+
+``check_simulation(setup)`` is the extra check for a setup about to be simulated: the engine
+must be statically stable and integrable within ``MAX_STEPS_PER_SIMULATED_S`` steps per
+simulated second; its error names the parameter to change.
 """
 
 from __future__ import annotations
 
+import difflib
 import math
+import os
+import reprlib
+import stat
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Literal, get_args, get_origin
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .errors import UserError
 
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
 
+ABSOLUTE_ZERO_C = -273.15
+#: Ceiling for every temperature the TEC drives, degC: the hot end's hardware and its thermistor.
+#: Glass-bead NTCs (ATC Semitec 104GT-2, the simulated TEC's default) are rated to 300 C and the
+#: lab setups run them to 315 C with limits at 350 C; above 400 C their resistance (tens of ohms)
+#: is lost in the lead resistance and the glass seal fails.
+MAX_HOT_END_C = 400.0
+MAX_LENGTH_M = 1.0  # a bench-top engine: no part is a metre long
+MAX_VOLUME_M3 = 1.0
+MAX_MASS_KG = 100.0
+MAX_DURATION_S = 7 * 86400.0  # a week
+#: Highest sample rate the recording pipeline keeps up with (the Philtec inversion costs ~1 us
+#: per sample, the simulated engine and the writer as much again), per backend.
+MAX_SAMPLE_RATE_HZ = {"sim": 250_000.0, "nidaqmx": 250_000.0}
+#: Bits a serial ADC sends per sample at the least: one digit and a newline, 10 bits each (8N1).
+SERIAL_BITS_PER_SAMPLE = 20
+MAX_SETUP_BYTES = 1 << 20  # the lab setups are ~6 kB
+MAX_YAML_DEPTH = 64  # a setup nests 5 levels deep
+MAX_YAML_NODES = 100_000  # after aliases are expanded; a setup has ~200
+MAX_STEPS_PER_SIMULATED_S = 20_000  # integration steps the simulated rig may take per simulated second
+
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class _Invalid(ValueError):
+    """A cross-field error raised inside a validator, located at ``at`` below the model validated."""
+
+    def __init__(self, message: str, *at: str | int):
+        super().__init__(message)
+        self.at = at
 
 
 class Magnet(Strict):
     """A repulsive magnet pair (eq. 4.38): two equal coaxial cylinders."""
 
-    flux_density_t: Positive = Field(1.32, description="B0 of the magnets, T (Appendix B: 1.32 T)")
-    radius_m: Positive = Field(description="magnet radius R, m")
-    thickness_m: Positive = Field(description="magnet thickness t, m")
+    flux_density_t: Positive = Field(1.32, le=2.0, description="B0 of the magnets, T (Appendix B: 1.32 T; permanent magnets stay below 1.5 T)")
+    radius_m: Positive = Field(le=MAX_LENGTH_M, description="magnet radius R, m")
+    thickness_m: Positive = Field(le=MAX_LENGTH_M, description="magnet thickness t, m")
     convention: Literal["thesis", "remanence"] = Field(
         "thesis", description="magnetization from B0: 'thesis' M = 2 B0/mu0 (Appendix B), 'remanence' M = B0/mu0")
-    strength_factor: Positive = Field(1.0, description="effective multiplier on M^2 R^4 (1 = as computed from B0, R)")
+    strength_factor: Positive = Field(1.0, le=100.0, description="effective multiplier on M^2 R^4 (1 = as computed from B0, R), dimensionless")
 
 
 class Moving(Strict):
     """A moving element (displacer or power piston) with its magnetic spring."""
 
-    mass_kg: Positive = Field(description="mass of the piston itself, kg (m_d or m_p)")
-    added_mass_kg: NonNegative = Field(0.0, description="magnet, holder and rod carried with it, kg (m_da or m_pa)")
-    diameter_m: Positive = Field(description="diameter whose area the gas pressure acts on, m")
-    magnet: Magnet
+    mass_kg: Positive = Field(le=MAX_MASS_KG, description="mass of the piston itself, kg (m_d or m_p)")
+    added_mass_kg: NonNegative = Field(0.0, le=MAX_MASS_KG, description="magnet, holder and rod carried with it, kg (m_da or m_pa)")
+    diameter_m: Positive = Field(le=MAX_LENGTH_M, description="diameter whose area the gas pressure acts on, m")
+    magnet: Magnet = Field(description="its magnetic spring: the repulsive magnet pair that carries it")
 
     @property
     def total_mass_kg(self) -> float:
@@ -58,28 +109,29 @@ class Moving(Strict):
 class Rod(Strict):
     """Optional displacer gas-spring rod (eq. 2.25-2.30); absent in the lab rig."""
 
-    diameter_m: NonNegative = Field(0.0, description="rod diameter, m (0 = no rod)")
-    spring_volume_m3: Positive = Field(3.18e-5, description="mean gas-spring volume V_sm, m^3")
-    gamma: Positive = Field(1.4, description="adiabatic exponent of the spring gas")
+    diameter_m: NonNegative = Field(0.0, le=MAX_LENGTH_M, description="rod diameter, m (0 = no rod)")
+    spring_volume_m3: Positive = Field(3.18e-5, le=MAX_VOLUME_M3, description="mean gas-spring volume V_sm, m^3")
+    gamma: Positive = Field(1.4, ge=1.0, le=1.7, description="adiabatic exponent of the spring gas (1 isothermal .. 5/3 monatomic), dimensionless")
 
 
 class Cooler(Strict):
     """The channel the working gas flows through (eq. 2.32-2.43)."""
 
-    flow_area_m2: Positive = Field(description="A_k of eq. 2.43, m^2")
-    outer_diameter_m: Positive = Field(description="outer diameter of the annulus, m (D_o)")
-    inner_diameter_m: Positive = Field(description="inner diameter of the annulus, m (D_i)")
-    length_m: Positive = Field(description="length of the flow passage L, m")
-    head_loss: NonNegative = Field(description="head-loss coefficient k_h")
-    fanning_coefficient: Positive = Field(0.0457, description="C_f of f_f = C_f Re^n (Martini)")
-    fanning_exponent: float = Field(-0.2, description="n of f_f = C_f Re^n (Martini)")
+    flow_area_m2: Positive = Field(le=MAX_LENGTH_M**2, description="A_k of eq. 2.43, m^2")
+    outer_diameter_m: Positive = Field(le=MAX_LENGTH_M, description="outer diameter of the annulus, m (D_o)")
+    inner_diameter_m: Positive = Field(le=MAX_LENGTH_M, description="inner diameter of the annulus, m (D_i)")
+    length_m: Positive = Field(le=MAX_LENGTH_M, description="length of the flow passage L, m")
+    head_loss: NonNegative = Field(le=1000.0, description="head-loss coefficient k_h, dimensionless")
+    fanning_coefficient: Positive = Field(0.0457, le=10.0, description="C_f of f_f = C_f Re^n (Martini), dimensionless")
+    fanning_exponent: float = Field(-0.2, ge=-1.0, le=0.0, description="n of f_f = C_f Re^n (Martini: -0.2; laminar -1), dimensionless")
     friction_model: Literal["reynolds", "turbulent"] = Field(
         "reynolds", description="'reynolds': laminar 16/Re below the crossover, C_f Re^n above; 'turbulent': C_f Re^n always")
 
     @model_validator(mode="after")
     def _annulus(self):
         if self.inner_diameter_m >= self.outer_diameter_m:
-            raise ValueError(f"inner_diameter_m ({self.inner_diameter_m}) must be less than outer_diameter_m ({self.outer_diameter_m})")
+            raise _Invalid(f"inner_diameter_m ({self.inner_diameter_m}) must be less than outer_diameter_m ({self.outer_diameter_m})",
+                           "inner_diameter_m")
         return self
 
     @property
@@ -90,163 +142,237 @@ class Cooler(Strict):
 class Load(Strict):
     """Load on the power piston: F = -(f_l + f_c x_p^2) xdot_p (Ulusoy A.6, deviation x_p)."""
 
-    linear_damping_n_s_per_m: NonNegative = Field(description="f_l, N s/m")
-    cubic_damping_n_s_per_m3: NonNegative = Field(0.0, description="f_c, N s/m^3")
+    linear_damping_n_s_per_m: NonNegative = Field(le=1e4, description="f_l, N s/m")
+    cubic_damping_n_s_per_m3: NonNegative = Field(0.0, le=1e9, description="f_c, N s/m^3")
 
 
 class Effective(Strict):
     """Effective parameters by which a rig departs from the printed model (1 / 0 = none)."""
 
-    gas_stiffness_factor: NonNegative = Field(1.0, description="fraction of the Schmidt pressure force acting on the piston (leakage)")
-    extra_stiffness_n_per_m: float = Field(0.0, description="linear spring on the piston about equilibrium, N/m (negative softens)")
+    gas_stiffness_factor: NonNegative = Field(1.0, le=1.0, description="fraction of the Schmidt pressure force acting on the piston (leakage), dimensionless")
+    extra_stiffness_n_per_m: float = Field(0.0, ge=-1e5, le=1e5, description="linear spring on the piston about equilibrium, N/m (negative softens)")
 
 
 class Engine(Strict):
-    displacer: Moving
-    piston: Moving
-    rod: Rod = Rod()
-    compression_volume_m3: Positive = Field(description="mean compression volume V_cm, m^3")
-    expansion_volume_m3: Positive = Field(description="mean expansion volume V_em, m^3")
-    heater_volume_m3: NonNegative = 0.0
-    regenerator_volume_m3: NonNegative = 0.0
-    cooler_volume_m3: NonNegative = 0.0
-    mean_pressure_pa: Positive = Field(description="P_m, Pa")
-    cold_temperature_k: Positive = Field(description="T_k, K")
-    hot_temperature_k: Positive = Field(description="T_h, K, used when no TEC drives the hot end (model, stability)")
-    gas_density_kg_m3: Positive = Field(description="rho of eq. 2.33, kg/m^3")
-    gravity_m_s2: Positive = 9.81
-    cooler: Cooler
-    load: Load
-    displacer_friction_n_s_per_m: NonNegative = Field(0.0, description="linear friction on the displacer rod, N s/m")
-    effective: Effective = Effective()
+    """Every physical parameter of the two-piston magnetic-spring engine (thesis eq. 4.2-4.3)."""
+
+    displacer: Moving = Field(description="the displacer and its magnetic spring")
+    piston: Moving = Field(description="the power piston and its magnetic spring")
+    rod: Rod = Field(Rod(), description="displacer gas-spring rod (absent in the lab rig)")
+    compression_volume_m3: Positive = Field(le=MAX_VOLUME_M3, description="mean compression volume V_cm, m^3")
+    expansion_volume_m3: Positive = Field(le=MAX_VOLUME_M3, description="mean expansion volume V_em, m^3")
+    heater_volume_m3: NonNegative = Field(0.0, le=MAX_VOLUME_M3, description="dead volume of the heater V_h, m^3")
+    regenerator_volume_m3: NonNegative = Field(0.0, le=MAX_VOLUME_M3, description="dead volume of the regenerator V_R, m^3")
+    cooler_volume_m3: NonNegative = Field(0.0, le=MAX_VOLUME_M3, description="dead volume of the cooler V_k, m^3")
+    mean_pressure_pa: Positive = Field(le=1e8, description="P_m, Pa (at most 1000 bar)")
+    cold_temperature_k: Positive = Field(le=1000.0, description="T_k, K")
+    hot_temperature_k: Positive = Field(le=1e4, description="T_h, K, used when no TEC drives the hot end (model, stability; at most 10,000 K)")
+    gas_density_kg_m3: Positive = Field(le=1000.0, description="rho of eq. 2.33, kg/m^3")
+    gravity_m_s2: Positive = Field(9.81, le=100.0, description="gravitational acceleration g, m/s^2")
+    cooler: Cooler = Field(description="the channel the working gas flows through")
+    load: Load = Field(description="the load damping the power piston")
+    displacer_friction_n_s_per_m: NonNegative = Field(0.0, le=1e4, description="linear friction on the displacer rod, N s/m")
+    effective: Effective = Field(Effective(), description="effective parameters by which the rig departs from the printed model")
+
+    @model_validator(mode="after")
+    def _magnets_carry_the_pistons(self):
+        """Each magnet pair must float its piston at a gap inside the engine (eq. 4.4)."""
+        from .model import magnetic
+        from .model.engine import engine_params
+
+        p = engine_params(self)
+        for which, c, t, m in (("displacer", p.c_mag_d, p.t_mag_d, p.m_d), ("piston", p.c_mag_p, p.t_mag_p, p.m_p)):
+            try:
+                gap = magnetic.pair_equilibrium_gap(m, c, t, p.g)
+            except (ValueError, ArithmeticError, RuntimeError):
+                gap = math.nan
+            if not 0.0 < gap <= MAX_LENGTH_M:
+                raise _Invalid(f"{which}: its magnets cannot float its {m:.4g} kg at a gap between 0 and {MAX_LENGTH_M:g} m "
+                               f"(eq. 4.4 gives {gap:.4g} m): change flux_density_t, radius_m, thickness_m or strength_factor",
+                               which, "magnet")
+        return self
 
 
 class Calibration(Strict):
     """The probe's calibration sheet: output voltage against gap, and the branch used."""
 
-    side: Literal["near", "far"]
-    gap_m: list[float] = Field(min_length=4)
-    volts: list[float] = Field(min_length=4)
+    side: Literal["near", "far"] = Field(description="branch the probe is operated on: 'near' (rising, up to the optical peak) or 'far' (falling, beyond it)")
+    gap_m: list[Annotated[float, Field(ge=0, le=MAX_LENGTH_M)]] = Field(
+        min_length=4, max_length=10_000, description="gaps of the calibration chart, strictly increasing, m")
+    volts: list[Annotated[float, Field(ge=-100, le=100)]] = Field(
+        min_length=4, max_length=10_000, description="probe output at each gap, V")
 
     @model_validator(mode="after")
     def _lengths(self):
         if len(self.gap_m) != len(self.volts):
             raise ValueError(f"gap_m has {len(self.gap_m)} points but volts has {len(self.volts)}")
+        self.chart()  # the chart itself: gaps increasing, the chosen side monotonic with 4 points
         return self
+
+    def chart(self):
+        """The calibration as the probe driver reads it (``drivers.probe.philtec.PhiltecCalibration``)."""
+        from drivers.errors import ConfigError
+        from drivers.probe.philtec import PhiltecCalibration
+        try:
+            return PhiltecCalibration(self.gap_m, self.volts, self.side)
+        except ConfigError as exc:
+            raise _Invalid(str(exc)) from None
 
 
 class Sensor(Strict):
-    backend: Literal["sim", "nidaqmx", "serial"]
-    channel: str = Field("sim/ai0", description="DAQ channel (Dev1/ai0) or serial port (/dev/ttyUSB0)")
-    sample_rate_hz: Annotated[float, Field(gt=0, le=1e6)]
-    range_v: tuple[float, float] = Field((-10.0, 10.0), description="DAQ input range, V (nidaqmx)")
-    baud_rate: Annotated[int, Field(gt=0)] = 115200
-    standoff_m: Positive = Field(description="probe-to-target gap with the piston at rest, m")
-    direction: Literal[1, -1] = Field(1, description="displacement = direction * (standoff_m - gap): +1 when motion toward the probe is positive")
-    calibration: Calibration
+    """The Philtec probe and the analog input that reads it."""
+
+    model_config = ConfigDict(json_schema_extra={"allOf": [
+        {"if": {"properties": {"backend": {"const": backend}}},
+         "then": {"properties": {"sample_rate_hz": {"maximum": rate}}}} for backend, rate in MAX_SAMPLE_RATE_HZ.items()]})
+
+    backend: Literal["sim", "nidaqmx", "serial"] = Field(description="how the probe is read: the simulated rig, an NI-DAQmx device or a serial ADC")
+    channel: str = Field("sim/ai0", max_length=256, description="DAQ channel (Dev1/ai0) or serial port (/dev/ttyUSB0)")
+    sample_rate_hz: Annotated[float, Field(ge=1, le=max(MAX_SAMPLE_RATE_HZ.values()))] = Field(
+        description=f"probe sample rate, Hz (sim and nidaqmx: at most {MAX_SAMPLE_RATE_HZ['sim']:g} Hz; "
+                    f"serial: at most baud_rate / {SERIAL_BITS_PER_SAMPLE})")
+    range_v: tuple[Annotated[float, Field(ge=-100, le=100)], Annotated[float, Field(ge=-100, le=100)]] = Field(
+        (-10.0, 10.0), description="DAQ input range (low, high), V (nidaqmx); must contain the probe's output range")
+    baud_rate: Annotated[int, Field(ge=50, le=12_000_000)] = Field(115200, description="serial line speed, baud (bits per second)")
+    standoff_m: Positive = Field(le=MAX_LENGTH_M, description="probe-to-target gap with the piston at rest, m")
+    direction: Literal[1, -1] = Field(1, description="displacement = direction * (standoff_m - gap): +1 when motion toward the probe is positive, dimensionless")
+    calibration: Calibration = Field(description="the probe's calibration chart")
+
+    @model_validator(mode="after")
+    def _reachable_and_calibrated(self):
+        rate = self.sample_rate_hz
+        if self.backend == "serial":
+            top = self.baud_rate / SERIAL_BITS_PER_SAMPLE
+            if rate > top:
+                raise _Invalid(f"{rate:g} Hz is more than a serial line at {self.baud_rate} baud can carry "
+                               f"(at most {top:g} samples/s of one digit and a newline)", "sample_rate_hz")
+        elif rate > MAX_SAMPLE_RATE_HZ[self.backend]:
+            raise _Invalid(f"{rate:g} Hz is above what the {self.backend} backend reaches "
+                           f"({MAX_SAMPLE_RATE_HZ[self.backend]:g} Hz)", "sample_rate_hz")
+        chart = self.calibration.chart()
+        lo, hi = chart.gap_range_m
+        if not lo < self.standoff_m < hi:
+            raise _Invalid(f"{self.standoff_m:g} m is not inside the {chart.side} side of the calibration "
+                           f"({lo:g} .. {hi:g} m)", "standoff_m")
+        if self.backend == "nidaqmx":
+            _check_adc_range(self.range_v, chart, "range_v")
+        return self
 
 
 class SteinhartHart(Strict):
-    model: Literal["steinhart_hart"]
-    a: float
-    b: float
-    c: float
+    """1/T = a + b ln R + c (ln R)^3, T in K, R in ohm (an NTC: b > 0, c >= 0)."""
+
+    model: Literal["steinhart_hart"] = Field(description="the Steinhart-Hart equation")
+    a: float = Field(ge=-1.0, le=1.0, description="Steinhart-Hart coefficient A, 1/K")
+    b: float = Field(gt=0.0, le=1.0, description="Steinhart-Hart coefficient B, 1/K")
+    c: float = Field(ge=0.0, le=1.0, description="Steinhart-Hart coefficient C, 1/K")
 
 
 class Beta(Strict):
-    model: Literal["beta"]
-    r0_ohm: Positive
-    t0_c: float = 25.0
-    beta_k: Positive
+    """R = r0 exp(beta (1/T - 1/T0))."""
+
+    model: Literal["beta"] = Field(description="the beta (exponential) model")
+    r0_ohm: Positive = Field(le=1e9, description="resistance at t0_c, ohm")
+    t0_c: float = Field(25.0, gt=ABSOLUTE_ZERO_C, le=MAX_HOT_END_C, description="reference temperature of r0_ohm, degC")
+    beta_k: Positive = Field(le=1e5, description="beta constant, K")
 
 
 class TecLimits(Strict):
-    min_c: float
-    max_c: float
-    current_limit_a: Positive
+    """Bounds the TEC controller never leaves: every setpoint is checked against them."""
+
+    min_c: float = Field(gt=ABSOLUTE_ZERO_C, le=MAX_HOT_END_C, description="lowest setpoint, degC")
+    max_c: float = Field(gt=ABSOLUTE_ZERO_C, le=MAX_HOT_END_C,
+                         description=f"highest setpoint, degC (at most {MAX_HOT_END_C:g} C: the hot end and its thermistor)")
+    current_limit_a: Positive = Field(le=50.0, description="output current limit, A")
 
     @model_validator(mode="after")
     def _order(self):
         if self.min_c >= self.max_c:
-            raise ValueError(f"min_c ({self.min_c}) must be below max_c ({self.max_c})")
+            raise _Invalid(f"min_c ({self.min_c}) must be below max_c ({self.max_c})", "min_c")
         return self
 
 
 class Tec(Strict):
-    backend: Literal["sim", "visa", "serial"]
-    dialect: Literal["arroyo", "ilx", "thorlabs"]
-    resource: str = Field("sim", description="VISA resource name or serial port")
-    baud_rate: Annotated[int, Field(gt=0)] | None = Field(None, description="serial baud rate (default: the dialect's)")
+    """The temperature controller that heats the hot end."""
+
+    backend: Literal["sim", "visa", "serial"] = Field(description="the simulated controller, or a real one over VISA or a serial port")
+    dialect: Literal["arroyo", "ilx", "thorlabs"] = Field(description="the controller's command set")
+    resource: str = Field("sim", max_length=256, description="VISA resource name or serial port")
+    baud_rate: Annotated[int, Field(ge=50, le=12_000_000)] | None = Field(None, description="serial baud rate, baud (default: the dialect's)")
     setpoint_c: float = Field(description="hot-end setpoint held during the run, degC")
-    limits: TecLimits
-    thermistor: SteinhartHart | Beta = Field(discriminator="model")
-    poll_interval_s: Annotated[float, Field(gt=0, le=60)] = 0.5
+    limits: TecLimits = Field(description="setpoint and current limits")
+    thermistor: SteinhartHart | Beta = Field(discriminator="model", description="the hot end's thermistor and its model")
+    poll_interval_s: Annotated[float, Field(gt=0, le=60)] = Field(0.5, description="how often the controller is read, s")
 
     @model_validator(mode="after")
     def _setpoint(self):
         if not self.limits.min_c <= self.setpoint_c <= self.limits.max_c:
-            raise ValueError(f"setpoint_c {self.setpoint_c} is outside limits [{self.limits.min_c}, {self.limits.max_c}]")
+            raise _Invalid(f"setpoint_c {self.setpoint_c} is outside limits [{self.limits.min_c}, {self.limits.max_c}]", "setpoint_c")
         return self
 
 
 class Pluck(Strict):
-    time_s: NonNegative = Field(description="release time, s since the start of the run")
-    amplitude_m: float = Field(description="piston displacement at release, m")
-    hold_s: Positive = Field(0.3, description="how long the finger pushes before releasing, s")
+    time_s: NonNegative = Field(le=MAX_DURATION_S, description="release time, s since the start of the run")
+    amplitude_m: float = Field(ge=-MAX_LENGTH_M, le=MAX_LENGTH_M, description="piston displacement at release, m")
+    hold_s: Positive = Field(0.3, le=60.0, description="how long the finger pushes before releasing, s")
 
 
 class Thermal(Strict):
     """Lumped thermal plant of the simulated hot end and the PID of the simulated controller."""
 
-    heat_capacity_j_per_k: Positive = Field(150.0, description="heat capacity of the hot end, J/K")
-    thermal_resistance_k_per_w: Positive = Field(5.0, description="hot end to ambient, K/W")
-    heater_resistance_ohm: Positive = Field(4.0, description="resistance of the heater on the TEC output, ohm")
-    ambient_c: float = 25.0
-    initial_c: float | None = Field(
+    heat_capacity_j_per_k: Positive = Field(150.0, le=1e6, description="heat capacity of the hot end, J/K")
+    thermal_resistance_k_per_w: Positive = Field(5.0, le=1e4, description="hot end to ambient, K/W")
+    heater_resistance_ohm: Positive = Field(4.0, le=1e6, description="resistance of the heater on the TEC output, ohm")
+    ambient_c: float = Field(25.0, ge=-50.0, le=100.0, description="room temperature, degC")
+    initial_c: Annotated[float, Field(gt=ABSOLUTE_ZERO_C, le=MAX_HOT_END_C)] | None = Field(
         None, description="hot-end temperature at start, degC; default: already settled at the setpoint")
-    kp_a_per_k: NonNegative = Field(0.5, description="controller proportional gain, A/K")
-    ki_a_per_k_s: NonNegative = Field(0.05, description="controller integral gain, A/(K s)")
+    kp_a_per_k: NonNegative = Field(0.5, le=1e3, description="controller proportional gain, A/K")
+    ki_a_per_k_s: NonNegative = Field(0.05, le=1e3, description="controller integral gain, A/(K s)")
 
 
 class Sim(Strict):
-    seed: int = 0
-    plucks: list[Pluck] = [Pluck(time_s=1.0, amplitude_m=0.002)]
-    noise_v_rms: NonNegative = Field(0.002, description="probe + DAQ noise, V rms")
-    adc_range_v: tuple[float, float] = (-10.0, 10.0)
-    adc_bits: Annotated[int, Field(ge=8, le=32)] = 16
-    thermal: Thermal = Thermal()
+    """What the simulated rig does: plucks, probe noise, its ADC and the hot end's thermal plant."""
+
+    seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = Field(0, description="seed of the simulated noise, dimensionless")
+    plucks: list[Pluck] = Field([Pluck(time_s=1.0, amplitude_m=0.002)], max_length=1000,
+                                description="finger plucks of the power piston")
+    noise_v_rms: NonNegative = Field(0.002, le=10.0, description="probe + DAQ noise, V rms")
+    adc_range_v: tuple[Annotated[float, Field(ge=-100, le=100)], Annotated[float, Field(ge=-100, le=100)]] = Field(
+        (-10.0, 10.0), description="input range (low, high) of the simulated ADC, V; must contain the probe's output range")
+    adc_bits: Annotated[int, Field(ge=8, le=32)] = Field(16, description="resolution of the simulated ADC, bits")
+    thermal: Thermal = Field(Thermal(), description="the simulated hot end and controller")
 
 
 class RampStep(Strict):
     """Move the TEC setpoint linearly to ``to_c`` at ``rate_c_per_min``."""
 
-    step: Literal["ramp"]
-    to_c: float = Field(description="final setpoint, degC")
-    rate_c_per_min: Positive = Field(description="ramp rate, degC per minute")
+    step: Literal["ramp"] = Field(description="a setpoint ramp")
+    to_c: float = Field(description="final setpoint, degC (within tec.limits)")
+    rate_c_per_min: Positive = Field(le=1e4, description="ramp rate, degC per minute")
 
 
 class SoakStep(Strict):
     """Wait until the hot end has stayed within ``within_c`` of the setpoint for ``for_s``."""
 
-    step: Literal["soak"]
-    within_c: Positive = Field(1.0, description="stability band around the setpoint, degC")
-    for_s: Positive = Field(30.0, description="how long the temperature must stay in the band, s")
-    timeout_s: Positive = Field(3600.0, description="give up (the run fails) after this long, s")
+    step: Literal["soak"] = Field(description="wait for the temperature to settle")
+    within_c: Positive = Field(1.0, le=100.0, description="stability band around the setpoint, degC")
+    for_s: Positive = Field(30.0, le=MAX_DURATION_S, description="how long the temperature must stay in the band, s")
+    timeout_s: Positive = Field(3600.0, le=MAX_DURATION_S, description="give up (the run fails) after this long, s")
 
 
 class PluckStep(Strict):
     """Pluck the power piston: the simulated rig's finger does it; on the lab rig the user is asked."""
 
-    step: Literal["pluck"]
-    amplitude_m: float = Field(0.002, description="piston displacement at release, m (simulated rig)")
-    hold_s: Positive = Field(0.3, description="how long the finger pushes before releasing, s")
+    step: Literal["pluck"] = Field(description="a pluck of the power piston")
+    amplitude_m: float = Field(0.002, ge=-MAX_LENGTH_M, le=MAX_LENGTH_M, description="piston displacement at release, m (simulated rig)")
+    hold_s: Positive = Field(0.3, le=60.0, description="how long the finger pushes before releasing, s")
 
 
 class WaitStep(Strict):
     """Keep recording for ``seconds``."""
 
-    step: Literal["wait"]
-    seconds: Positive
+    step: Literal["wait"] = Field(description="keep recording")
+    seconds: Positive = Field(le=MAX_DURATION_S, description="how long, s")
 
 
 ProfileStep = Annotated[RampStep | SoakStep | PluckStep | WaitStep, Field(discriminator="step")]
@@ -259,65 +385,323 @@ FitParameter = Literal["linear_damping", "cubic_damping", "head_loss", "piston_m
 class Fit(Strict):
     """What ``fpse-lab identify --fit`` may adjust when it fits the engine model to a decay."""
 
-    free: list[FitParameter] = Field(["linear_damping", "cubic_damping", "gas_stiffness_factor"], min_length=1,
+    free: list[FitParameter] = Field(["linear_damping", "cubic_damping", "gas_stiffness_factor"], min_length=1, max_length=64,
                                      description="engine parameters fitted to each free decay (the initial state is always fitted)")
 
 
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]*$"
+
+
 class Setup(Strict):
-    name: str = Field(min_length=1)
-    description: str = ""
-    duration_s: Positive = 20.0
-    engine: Engine
-    sensor: Sensor
-    tec: Tec
-    sim: Sim = Sim()
-    fit: Fit = Fit()
-    profile: list[ProfileStep] = Field([], description="setpoint profile; when given, the run lasts until it ends")
+    """A rig's setup: the engine, how it is measured and heated, and what a run does."""
+
+    name: str = Field(min_length=1, max_length=64, json_schema_extra={"pattern": NAME_PATTERN},
+                      description="the setup's name, which names its run files data/<name>-<time>.h5: "
+                                  "letters, digits, '.', '_' and '-', starting with a letter or digit")
+    description: str = Field("", max_length=100_000, description="free text: what the setup is and why its values are what they are")
+    duration_s: Positive = Field(20.0, le=MAX_DURATION_S, description="how long a run records (without a profile), s")
+    engine: Engine = Field(description="every physical parameter of the engine")
+    sensor: Sensor = Field(description="the displacement probe and its DAQ")
+    tec: Tec = Field(description="the hot end's temperature controller")
+    sim: Sim = Field(Sim(), description="what the simulated rig does")
+    fit: Fit = Field(Fit(), description="what identify --fit adjusts")
+    profile: list[ProfileStep] = Field([], max_length=10_000, description="setpoint profile; when given, the run lasts until it ends")
+
+    @field_validator("name")
+    @classmethod
+    def _a_name_not_a_path(cls, name: str) -> str:
+        import re
+        if not re.fullmatch(NAME_PATTERN, name):
+            raise ValueError(f"a setup name is a name, not a path: letters, digits, '.', '_' and '-', starting with a "
+                             f"letter or digit (it names the run files data/<name>-<time>.h5), got {_excerpt(name)}")
+        return name
 
     @model_validator(mode="after")
     def _profile_within_limits(self):
         lim = self.tec.limits
         for i, step in enumerate(self.profile):
             if isinstance(step, RampStep) and not lim.min_c <= step.to_c <= lim.max_c:
-                raise ValueError(f"profile step {i}: ramp to_c {step.to_c} is outside tec limits [{lim.min_c}, {lim.max_c}]")
+                raise _Invalid(f"profile step {i}: ramp to_c {step.to_c} is outside tec limits [{lim.min_c}, {lim.max_c}]",
+                               "profile", i, "to_c")
         return self
+
+    @model_validator(mode="after")
+    def _a_run_that_measures(self):
+        """The simulated ADC sees the whole probe output, every pluck stays on the chart, a run records samples."""
+        chart = self.sensor.calibration.chart()
+        _check_adc_range(self.sim.adc_range_v, chart, "sim", "adc_range_v")
+        lo, hi = chart.gap_range_m
+        plucks = [(("sim", "plucks", i, "amplitude_m"), p.amplitude_m) for i, p in enumerate(self.sim.plucks)]
+        plucks += [(("profile", i, "amplitude_m"), s.amplitude_m) for i, s in enumerate(self.profile) if isinstance(s, PluckStep)]
+        for at, amplitude in plucks:
+            gap = self.sensor.standoff_m - self.sensor.direction * amplitude
+            if not lo <= gap <= hi:
+                raise _Invalid(f"a pluck of {amplitude:g} m takes the target to a gap of {gap:g} m, off the "
+                               f"{chart.side} side of the probe's calibration ({lo:g} .. {hi:g} m)", *at)
+        initial = self.sim.thermal.initial_c
+        if initial is not None and initial > self.tec.limits.max_c:
+            raise _Invalid(f"{initial:g} C is above tec.limits.max_c {self.tec.limits.max_c:g} C", "sim", "thermal", "initial_c")
+        if not self.profile and self.duration_s * self.sensor.sample_rate_hz < 1:
+            raise _Invalid(f"a run of {self.duration_s:g} s at {self.sensor.sample_rate_hz:g} Hz records no sample", "duration_s")
+        return self
+
+
+def _check_adc_range(range_v, chart, *at) -> None:
+    """An ADC range that clips part of the probe's output would turn those samples into NaN."""
+    lo, hi = range_v
+    v_lo, v_hi = chart.volts_range
+    if not lo < hi:
+        raise _Invalid(f"the low end {lo:g} V must be below the high end {hi:g} V", *at)
+    if not (lo <= v_lo and v_hi <= hi):
+        raise _Invalid(f"[{lo:g}, {hi:g}] V does not contain the probe's output on its {chart.side} side "
+                       f"({v_lo:g} .. {v_hi:g} V): samples outside it would be lost", *at)
+
+
+_SHORT = reprlib.Repr()
+_SHORT.maxstring = _SHORT.maxother = _SHORT.maxlong = 40
+_SHORT.maxlist = _SHORT.maxtuple = _SHORT.maxdict = _SHORT.maxset = 4
+_SHORT.maxlevel = 2
+
+
+def _excerpt(value) -> str:
+    """``repr(value)`` cut to a short excerpt: a bad value may be a megabyte of text."""
+    return _cut(_SHORT.repr(value), 60)
+
+
+def _cut(text: str, n: int = 160) -> str:
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+# --------------------------------------------------------------------------- the YAML file
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, with the nesting it composes bounded (its composer recurses)."""
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent, index):
+        self._depth += 1
+        try:
+            if self._depth > MAX_YAML_DEPTH:
+                raise yaml.composer.ComposerError(None, None, f"nested more than {MAX_YAML_DEPTH} levels deep",
+                                                  self.peek_event().start_mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
+def _children(node) -> list:
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    return []
+
+
+def _check_graph(root) -> None:
+    """Bound the document as it would be expanded (aliases copied out), refuse cycles and duplicate keys.
+
+    Iterative, memoised per node: a billion-laughs document is refused after visiting each of
+    its few distinct nodes once.
+    """
+    def problem(text, node):
+        raise yaml.composer.ComposerError(None, None, text, node.start_mark)
+
+    size: dict[int, int] = {}
+    depth: dict[int, int] = {}
+    on_path: set[int] = set()
+    stack = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        key = id(node)
+        if done:
+            on_path.discard(key)
+            kids = _children(node)
+            size[key] = 1 + sum(size[id(k)] for k in kids)
+            depth[key] = 1 + max((depth[id(k)] for k in kids), default=0)
+            if size[key] > MAX_YAML_NODES:
+                problem(f"more than {MAX_YAML_NODES} values once its aliases are expanded", node)
+            if depth[key] > MAX_YAML_DEPTH:
+                problem(f"nested more than {MAX_YAML_DEPTH} levels deep once its aliases are expanded", node)
+            continue
+        if key in size:
+            continue
+        if key in on_path:
+            problem("an alias refers to a value that contains it (a recursive structure)", node)
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[str, yaml.Node] = {}
+            for k, _ in node.value:
+                if isinstance(k, yaml.ScalarNode) and k.tag != "tag:yaml.org,2002:merge":
+                    if k.value in seen:
+                        problem(f"duplicate key {_excerpt(k.value)} (first at line {seen[k.value].start_mark.line + 1})", k)
+                    seen[k.value] = k
+        on_path.add(key)
+        stack.append((node, True))
+        stack.extend((k, False) for k in _children(node) if id(k) not in size)
+
+
+def _yaml_error(source: str, exc: yaml.YAMLError) -> UserError:
+    mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
+    at = f":{mark.line + 1}:{mark.column + 1}" if mark else ""
+    what = getattr(exc, "problem", None) or str(exc)
+    return UserError(f"{source}{at}: not valid YAML: {_cut(str(what))}")
+
+
+def _load_yaml(text: str, source: str):
+    """(the composed node tree, the Python value) of a setup's text, with every size bounded."""
+    if len(text) > MAX_SETUP_BYTES:
+        raise UserError(f"{source}: {len(text)} characters; a setup file is at most {MAX_SETUP_BYTES} bytes")
+    loader = _Loader(text)
+    try:
+        root = loader.get_single_node()
+        if root is None:
+            return None, None
+        _check_graph(root)
+        return root, loader.construct_document(root)
+    except yaml.YAMLError as exc:
+        raise _yaml_error(source, exc) from None
+    except (ValueError, OverflowError, TypeError, RecursionError) as exc:  # e.g. an integer of 5000 digits
+        raise UserError(f"{source}: not a valid setup value: {_cut(str(exc))}") from None
+    finally:
+        loader.dispose()
+
+
+def _locate(root, loc: tuple) -> tuple[list[str], object]:
+    """The setup keys of a pydantic error location and the YAML mark of the value (or key) there.
+
+    Discriminator tags that pydantic puts in locations (``steinhart_hart``, ``ramp``) are not
+    keys of the file and are dropped; a key absent from the file (missing, or defaulted) is
+    kept and located at its parent.
+    """
+    node, mark, keys = root, getattr(root, "start_mark", None), []
+    for i, part in enumerate(loc):
+        found = None
+        if isinstance(node, yaml.MappingNode):
+            for k, v in node.value:
+                if isinstance(k, yaml.ScalarNode) and k.value == str(part):
+                    found = (k, v)
+                    break
+            tags = [v.value for k, v in node.value if isinstance(k, yaml.ScalarNode) and k.value in ("model", "step")
+                    and isinstance(v, yaml.ScalarNode)]
+            if found is None and isinstance(part, str) and part in tags:
+                continue  # a union's tag
+        elif isinstance(node, yaml.SequenceNode) and isinstance(part, int) and 0 <= part < len(node.value):
+            found = (node.value[part], node.value[part])
+        keys.append(str(part))
+        if found is None:
+            node = None
+            continue
+        key_node, node = found
+        mark = (key_node if i == len(loc) - 1 else node).start_mark
+    return keys, mark
 
 
 def _where(loc) -> str:
     return ".".join(str(part) for part in loc) or "(top level)"
 
 
+def _known_keys(loc: tuple) -> list[str]:
+    """The keys the schema allows in the mapping at ``loc`` (empty where it cannot tell)."""
+    model = Setup
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        field = getattr(model, "model_fields", {}).get(part)
+        if field is None:
+            return []
+        ann = field.annotation
+        while get_origin(ann) in (list, tuple, Annotated):
+            ann = get_args(ann)[0]
+        model = ann
+    return list(getattr(model, "model_fields", {}))
+
+
+def _validation_error(exc: ValidationError, root, source: str) -> UserError:
+    errors = exc.errors()
+    err = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])  # a typo first: it explains the rest
+    more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+    loc = tuple(err["loc"])
+    cause = (err.get("ctx") or {}).get("error")
+    if isinstance(cause, _Invalid):
+        loc, msg = loc + cause.at, str(cause)
+    elif err["type"] == "extra_forbidden":
+        close = difflib.get_close_matches(str(loc[-1]), _known_keys(loc[:-1]), n=1)
+        msg = "unknown key" + (f" (did you mean {close[0]!r}?)" if close else "")
+    elif err["type"] == "missing":
+        msg = "missing key"
+    elif err["type"] == "value_error":
+        msg = err["msg"].removeprefix("Value error, ")
+    else:
+        msg = f"{err['msg']}, got {_excerpt(err['input'])}"
+    keys, mark = _locate(root, loc)
+    at = f":{mark.line + 1}:{mark.column + 1}" if mark is not None else ""
+    return UserError(f"{source}{at}: {_where(keys)}: {msg}{more}")
+
+
 def parse_setup(text: str, source: str = "<setup>") -> Setup:
-    """Validate setup text; errors name ``source``, the key and the value."""
-    try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise UserError(f"{source}: not valid YAML{at}: {getattr(exc, 'problem', exc)}") from None
+    """Validate setup text; errors name ``source``, the line and column, the key and the value.
+
+    Raises
+    ------
+    UserError
+        For text that is not a setup: too large, not YAML, nested or aliased beyond the
+        bounds, duplicate or unknown keys, missing keys, wrong types, values out of their
+        physical range or inconsistent with each other.
+    """
+    root, raw = _load_yaml(text, source)
     if not isinstance(raw, dict):
-        raise UserError(f"{source}: a setup must be a mapping of keys, got {type(raw).__name__}")
+        what = "an empty file" if raw is None else type(raw).__name__
+        raise UserError(f"{source}: a setup must be a mapping of keys, got {what}")
     try:
         return Setup.model_validate(raw)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        more = f" (and {exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
-        if err["type"] == "extra_forbidden":
-            msg = "unknown key"
-        elif err["type"] == "missing":
-            msg = "missing key"
-        else:
-            msg = f"{err['msg']}, got {err['input']!r}"
-        raise UserError(f"{source}: {_where(err['loc'])}: {msg}{more}") from None
+        raise _validation_error(exc, root, source) from None
+
+
+def read_setup_text(path: str | Path) -> str:
+    """The text of a setup file: a regular file of at most ``MAX_SETUP_BYTES`` of UTF-8, verbatim.
+
+    Opened without blocking, so a FIFO without a writer, a device (``/dev/zero``), a socket or
+    a folder is refused at once instead of hanging or filling the memory.
+    """
+    path = Path(path)
+    flags = os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(path, flags)
+    except FileNotFoundError:
+        raise UserError(f"{path}: setup file not found") from None
+    except IsADirectoryError:
+        raise UserError(f"{path}: is a folder, not a setup file") from None
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{path}: cannot read setup file: {getattr(exc, 'strerror', None) or exc}") from None
+    with open(fd, "rb", closefd=True) as fh:
+        mode = os.fstat(fd).st_mode
+        if stat.S_ISDIR(mode):
+            raise UserError(f"{path}: is a folder, not a setup file")
+        if not stat.S_ISREG(mode):
+            raise UserError(f"{path}: not a regular file (a device, pipe or socket); a setup is read from a file")
+        try:
+            data = fh.read(MAX_SETUP_BYTES + 1)
+        except OSError as exc:
+            raise UserError(f"{path}: cannot read setup file: {exc.strerror or exc}") from None
+    if len(data) > MAX_SETUP_BYTES:
+        raise UserError(f"{path}: larger than {MAX_SETUP_BYTES} bytes; a setup file is a few kilobytes of YAML")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise UserError(f"{path}: not UTF-8 text (byte {exc.start}); a setup file is YAML text") from None
 
 
 def load_setup(path: str | Path) -> tuple[Setup, str]:
-    """Read and validate a setup file; returns the model and the verbatim text."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UserError(f"{path}: setup file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"{path}: cannot read setup file: {exc}") from None
+    """Read and validate a setup file; returns the model and the verbatim text.
+
+    Raises
+    ------
+    UserError
+        When the file cannot be read as a setup (see ``read_setup_text``) or is not a valid
+        setup (see ``parse_setup``).
+    """
+    text = read_setup_text(path)
     return parse_setup(text, str(path)), text

@@ -37,6 +37,7 @@ import stat
 from pathlib import Path
 from typing import Annotated, Literal, get_args, get_origin
 
+import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
@@ -187,7 +188,7 @@ class Engine(Strict):
             except (ValueError, ArithmeticError, RuntimeError):
                 gap = math.nan
             if not 0.0 < gap <= MAX_LENGTH_M:
-                raise _Invalid(f"{which}: its magnets cannot float its {m:.4g} kg at a gap between 0 and {MAX_LENGTH_M:g} m "
+                raise _Invalid(f"its magnets cannot float its {m:.4g} kg at a gap between 0 and {MAX_LENGTH_M:g} m "
                                f"(eq. 4.4 gives {gap:.4g} m): change flux_density_t, radius_m, thickness_m or strength_factor",
                                which, "magnet")
         return self
@@ -705,3 +706,193 @@ def load_setup(path: str | Path) -> tuple[Setup, str]:
     """
     text = read_setup_text(path)
     return parse_setup(text, str(path)), text
+
+
+# --------------------------------------------------------------------------- before a simulation
+
+def check_simulation(setup: Setup, text: str | None = None, source: str = "<setup>") -> None:
+    """Refuse a setup whose simulated engine would run away, hit a singularity or take too long.
+
+    The simulated rig integrates the engine with an explicit method (DOP853), whose step is
+    bounded by the fastest motion of the linearised engine: about ``|lambda| / 6`` steps per
+    second for a stiff real mode and ``|lambda| / 0.45`` for an oscillation at the engine's
+    tolerances (measured on the integrator, docs/robustness.md). The check linearises the engine
+    (finite differences of ``model.engine.make_rhs``) at rest and at the largest pluck's
+    displacement and velocity, at every hot-end temperature the run will see, and refuses:
+
+    * a real eigenvalue > 0 at rest: the piston or displacer runs away from equilibrium;
+    * a displacement that closes a magnet gap or the working-gas volume (eq. 4.38, 2.18);
+    * more than ``MAX_STEPS_PER_SIMULATED_S`` estimated steps per simulated second.
+
+    The message names the engine parameter whose change helps most (the largest logarithmic
+    sensitivity of the failing quantity) and, given ``text``, its line in the file.
+
+    Raises
+    ------
+    UserError
+        With one line naming ``source``, the parameter and what to do.
+    """
+    failure = _simulation_failure(setup.engine, _hot_temperatures_k(setup), _pluck_amplitude_m(setup),
+                                  _probe_excursion_m(setup))
+    if failure is None:
+        return
+    quantity, problem, advice = failure
+    (path, value, raise_it), *others = _blame(setup, quantity)
+    at = ""
+    if text is not None:
+        try:
+            root, _ = _load_yaml(text, source)
+            _, mark = _locate(root, ("engine", *path))
+            at = f":{mark.line + 1}:{mark.column + 1}" if mark is not None else ""
+        except UserError:
+            pass
+    what = "raise" if raise_it else "lower"
+    also = "".join(f", or {'raise' if up else 'lower'} engine.{'.'.join(p)} = {v:g}" for p, v, up in others)
+    raise UserError(f"{source}{at}: engine.{'.'.join(path)} = {value:g}: {problem}; {what} it{also} ({advice})")
+
+
+def _hot_temperatures_k(setup: Setup) -> list[float]:
+    """The hot-end temperatures (K) the simulated engine sees during a run."""
+    if setup.tec.backend != "sim":
+        return [setup.engine.hot_temperature_k]
+    temps = [setup.tec.setpoint_c] + [s.to_c for s in setup.profile if isinstance(s, RampStep)]
+    if setup.sim.thermal.initial_c is not None:
+        temps.append(setup.sim.thermal.initial_c)
+    lo, hi = min(temps), max(temps)
+    return sorted({float(t) - ABSOLUTE_ZERO_C for t in np.linspace(lo, hi, 5 if hi > lo else 1)})
+
+
+def _pluck_amplitude_m(setup: Setup) -> float:
+    amps = [abs(p.amplitude_m) for p in setup.sim.plucks] + [abs(s.amplitude_m) for s in setup.profile if isinstance(s, PluckStep)]
+    return max([1e-4, *amps])  # at least noise-level motion
+
+
+def _probe_excursion_m(setup: Setup) -> float:
+    """How far the target can move before it leaves the calibration (the run then fails cleanly)."""
+    lo, hi = setup.sensor.calibration.chart().gap_range_m
+    return max(setup.sensor.standoff_m - lo, hi - setup.sensor.standoff_m)
+
+
+RUNAWAY_PER_S = 0.05  # a real eigenvalue above this (an e-fold in 20 s) is a runaway, below it numerically zero
+_STEPS_PER_RATE_REAL = 1 / 6.0  # DOP853's stability boundary on the negative real axis is ~ -6
+_STEPS_PER_RATE_OSC = 1 / 0.45  # accuracy-limited steps per radian at rtol 1e-10 (measured)
+
+
+def _jacobian(rhs, y) -> np.ndarray:
+    y = np.asarray(y, dtype=float)
+    jac = np.zeros((4, 4))
+    scale = (1e-7, 1e-5, 1e-7, 1e-5)  # m, m/s
+    for j in range(4):
+        h = scale[j] + 1e-7 * abs(y[j])
+        e = np.zeros(4)
+        e[j] = h
+        jac[:, j] = (rhs(0.0, y + e) - rhs(0.0, y - e)) / (2 * h)
+    return jac
+
+
+def _simulation_failure(engine_cfg: Engine, temps_k, amplitude_m: float, excursion_m: float):
+    """None, or (the failing quantity as a function of an Engine, what fails, what it would take)."""
+    from .model import engine as model
+    from .model.stability import jacobian
+
+    def rest_eigenvalues(cfg: Engine, t_h: float) -> np.ndarray:
+        return np.linalg.eigvals(jacobian(model.engine_params(cfg, hot_temperature_k=t_h)))
+
+    def runaway(cfg: Engine) -> float:  # the largest real eigenvalue at rest, 1/s
+        worst = 0.0
+        for t_h in temps_k:
+            lam = rest_eigenvalues(cfg, t_h)
+            real = lam[np.abs(lam.imag) <= 1e-9 * np.abs(lam)].real
+            worst = max(worst, float(real.max(initial=0.0)))
+        return worst
+
+    def closing(cfg: Engine, reach: float) -> float:  # > 1: a displacement of `reach` closes a gap
+        worst = 0.0
+        for t_h in temps_k:
+            p = model.engine_params(cfg, hot_temperature_k=t_h)
+            a, b = p.schmidt_ab()
+            worst = max(worst, reach / p.z_p0, reach / p.z_d0, (abs(a) + abs(b)) * reach)
+        return worst
+
+    def growing(cfg: Engine) -> bool:
+        return any(np.any(rest_eigenvalues(cfg, t_h).real > 0) for t_h in temps_k)
+
+    def steps(cfg: Engine) -> float:  # estimated integration steps per simulated second
+        worst = 0.0
+        reach = excursion_m if growing(cfg) else amplitude_m  # a growing oscillation goes until the probe loses it
+        for t_h in temps_k:
+            p = model.engine_params(cfg, hot_temperature_k=t_h)
+            rhs = model.make_rhs(p)
+            rest = float(np.abs(rest_eigenvalues(cfg, t_h)).max())
+            v = rest * reach
+            states = [(0, 0, x, u) for x in (-reach, 0, reach) for u in (-v, 0, v)]
+            states += [(x, u, 0, 0) for x, u in ((-reach, 0), (reach, 0), (0, -v), (0, v))]
+            for y in states:
+                with np.errstate(all="ignore"):
+                    lam = np.linalg.eigvals(_jacobian(rhs, y))
+                if not np.all(np.isfinite(lam)):
+                    return math.inf
+                mag = np.abs(lam)
+                osc = np.abs(lam.imag) > 0.1 * mag
+                worst = max(worst, float(np.max(np.where(osc, mag * _STEPS_PER_RATE_OSC, mag * _STEPS_PER_RATE_REAL))))
+        return worst
+
+    def softness(cfg: Engine) -> float:  # the most negative eigenvalue of the stiffness matrix, as a positive N/m
+        return max(0.0, *(-float(np.linalg.eigvals(model.linear_stiffness(model.engine_params(cfg, hot_temperature_k=t_h))).real.min())
+                          for t_h in temps_k))
+
+    rate = runaway(engine_cfg)
+    if rate > RUNAWAY_PER_S:
+        return (softness if softness(engine_cfg) > 0 else runaway, f"the simulated engine has no equilibrium it returns to (a mode leaves rest at "
+                         f"{rate:.3g} 1/s, doubling every {math.log(2) / rate:.2g} s)",
+                "the stiffness of the magnets and the gas must outweigh extra_stiffness_n_per_m")
+    reach = excursion_m if growing(engine_cfg) else amplitude_m
+    ratio = closing(engine_cfg, reach)
+    if ratio >= 0.9:
+        return (lambda cfg: closing(cfg, reach),
+                f"a displacement of {reach * 1e3:.3g} mm nearly closes a magnet gap or the working-gas volume "
+                f"(the engine's equations are singular there)", "the run's plucks must stay well inside both")
+    n = steps(engine_cfg)
+    if n > MAX_STEPS_PER_SIMULATED_S:
+        return (steps, f"the simulated engine is too stiff to integrate in time: its fastest motion needs about "
+                       f"{n:.3g} integration steps per simulated second",
+                f"the simulated rig takes at most {MAX_STEPS_PER_SIMULATED_S}")
+    return None
+
+
+def _engine_leaves(data: dict, prefix=()):
+    for key, value in data.items():
+        if isinstance(value, dict):
+            yield from _engine_leaves(value, prefix + (key,))
+        elif isinstance(value, float) and value != 0.0:
+            yield prefix + (key,), value
+
+
+def _blame(setup: Setup, quantity, n: int = 3) -> list[tuple[tuple[str, ...], float, bool]]:
+    """The ``n`` engine parameters with the largest log-sensitivity of ``quantity``: (path, value, raising it helps)."""
+    base_data = setup.engine.model_dump()
+    with np.errstate(all="ignore"):
+        base = quantity(setup.engine)
+    found = []
+    for path, value in _engine_leaves(base_data):
+        for factor in (2.0, 0.5):
+            data = setup.engine.model_dump()
+            node = data
+            for key in path[:-1]:
+                node = node[key]
+            node[path[-1]] = value * factor
+            try:
+                cfg = Engine.model_validate(data)
+                with np.errstate(all="ignore"):
+                    moved = quantity(cfg)
+            except (ValidationError, ValueError, ArithmeticError):
+                continue
+            if math.isfinite(moved) and math.isfinite(base) and moved > 0 and base > 0:
+                sens = math.log(moved / base) / math.log(factor)
+                if abs(sens) > 1e-3:
+                    found.append((abs(sens), path, value, (sens < 0) != (value < 0)))  # scaling a negative value raises it when < 1
+            break
+    found.sort(key=lambda f: -f[0])
+    if not found:  # nothing moves it (e.g. not finite at all): the piston's mass is the usual cure
+        return [(("piston", "added_mass_kg"), setup.engine.piston.added_mass_kg, True)]
+    return [(path, value, up) for _, path, value, up in found[:n]]

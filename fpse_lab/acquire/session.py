@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from ..runs.writer import RunWriter
-from ..setupfile import Setup
+from ..setupfile import Setup, check_simulation
 from .loop import Progress, record
 from .rig import build_rig
 
@@ -31,6 +31,8 @@ def record_run(setup: Setup, setup_text: str, setup_path: str, path: Path, durat
     profile = setup.profile if profile is None else profile
     if duration_s is None and not profile:
         duration_s = setup.duration_s
+    if setup.sensor.backend == "sim":  # the simulated engine must not run away or stall the run
+        check_simulation(setup, setup_text, setup_path)
     rig = build_rig(setup, pace=pace)
     with RunWriter(path) as writer:
         return record(rig, setup_name=setup.name, setup_text=setup_text, setup_path=setup_path, duration_s=duration_s,

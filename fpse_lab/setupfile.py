@@ -52,9 +52,12 @@ ABSOLUTE_ZERO_C = -273.15
 #: lab setups run them to 315 C with limits at 350 C; above 400 C their resistance (tens of ohms)
 #: is lost in the lead resistance and the glass seal fails.
 MAX_HOT_END_C = 400.0
-MAX_LENGTH_M = 1.0  # a bench-top engine: no part is a metre long
+MAX_LENGTH_M = 1.0  # a bench-top engine: no part is a metre long ...
+MIN_LENGTH_M = 1e-4  # ... nor thinner than a tenth of a millimetre
 MAX_VOLUME_M3 = 1.0
+MIN_VOLUME_M3 = 1e-9  # a cubic millimetre
 MAX_MASS_KG = 100.0
+MIN_MASS_KG = 1e-6  # a milligram
 MAX_DURATION_S = 7 * 86400.0  # a week
 #: Highest sample rate the recording pipeline keeps up with (the Philtec inversion costs ~1 us
 #: per sample, the simulated engine and the writer as much again), per backend.
@@ -82,20 +85,20 @@ class _Invalid(ValueError):
 class Magnet(Strict):
     """A repulsive magnet pair (eq. 4.38): two equal coaxial cylinders."""
 
-    flux_density_t: Positive = Field(1.32, le=2.0, description="B0 of the magnets, T (Appendix B: 1.32 T; permanent magnets stay below 1.5 T)")
-    radius_m: Positive = Field(le=MAX_LENGTH_M, description="magnet radius R, m")
-    thickness_m: Positive = Field(le=MAX_LENGTH_M, description="magnet thickness t, m")
+    flux_density_t: Positive = Field(1.32, ge=0.01, le=2.0, description="B0 of the magnets, T (Appendix B: 1.32 T; permanent magnets stay below 1.5 T)")
+    radius_m: Positive = Field(ge=MIN_LENGTH_M, le=MAX_LENGTH_M, description="magnet radius R, m")
+    thickness_m: Positive = Field(ge=MIN_LENGTH_M, le=MAX_LENGTH_M, description="magnet thickness t, m")
     convention: Literal["thesis", "remanence"] = Field(
         "thesis", description="magnetization from B0: 'thesis' M = 2 B0/mu0 (Appendix B), 'remanence' M = B0/mu0")
-    strength_factor: Positive = Field(1.0, le=100.0, description="effective multiplier on M^2 R^4 (1 = as computed from B0, R), dimensionless")
+    strength_factor: Positive = Field(1.0, ge=1e-3, le=100.0, description="effective multiplier on M^2 R^4 (1 = as computed from B0, R), dimensionless")
 
 
 class Moving(Strict):
     """A moving element (displacer or power piston) with its magnetic spring."""
 
-    mass_kg: Positive = Field(le=MAX_MASS_KG, description="mass of the piston itself, kg (m_d or m_p)")
+    mass_kg: Positive = Field(ge=MIN_MASS_KG, le=MAX_MASS_KG, description="mass of the piston itself, kg (m_d or m_p)")
     added_mass_kg: NonNegative = Field(0.0, le=MAX_MASS_KG, description="magnet, holder and rod carried with it, kg (m_da or m_pa)")
-    diameter_m: Positive = Field(le=MAX_LENGTH_M, description="diameter whose area the gas pressure acts on, m")
+    diameter_m: Positive = Field(ge=MIN_LENGTH_M, le=MAX_LENGTH_M, description="diameter whose area the gas pressure acts on, m")
     magnet: Magnet = Field(description="its magnetic spring: the repulsive magnet pair that carries it")
 
     @property
@@ -111,19 +114,19 @@ class Rod(Strict):
     """Optional displacer gas-spring rod (eq. 2.25-2.30); absent in the lab rig."""
 
     diameter_m: NonNegative = Field(0.0, le=MAX_LENGTH_M, description="rod diameter, m (0 = no rod)")
-    spring_volume_m3: Positive = Field(3.18e-5, le=MAX_VOLUME_M3, description="mean gas-spring volume V_sm, m^3")
+    spring_volume_m3: Positive = Field(3.18e-5, ge=MIN_VOLUME_M3, le=MAX_VOLUME_M3, description="mean gas-spring volume V_sm, m^3")
     gamma: Positive = Field(1.4, ge=1.0, le=1.7, description="adiabatic exponent of the spring gas (1 isothermal .. 5/3 monatomic), dimensionless")
 
 
 class Cooler(Strict):
     """The channel the working gas flows through (eq. 2.32-2.43)."""
 
-    flow_area_m2: Positive = Field(le=MAX_LENGTH_M**2, description="A_k of eq. 2.43, m^2")
-    outer_diameter_m: Positive = Field(le=MAX_LENGTH_M, description="outer diameter of the annulus, m (D_o)")
+    flow_area_m2: Positive = Field(ge=MIN_LENGTH_M**2, le=MAX_LENGTH_M**2, description="A_k of eq. 2.43, m^2")
+    outer_diameter_m: Positive = Field(ge=MIN_LENGTH_M, le=MAX_LENGTH_M, description="outer diameter of the annulus, m (D_o)")
     inner_diameter_m: Positive = Field(le=MAX_LENGTH_M, description="inner diameter of the annulus, m (D_i)")
-    length_m: Positive = Field(le=MAX_LENGTH_M, description="length of the flow passage L, m")
+    length_m: Positive = Field(ge=MIN_LENGTH_M, le=MAX_LENGTH_M, description="length of the flow passage L, m")
     head_loss: NonNegative = Field(le=1000.0, description="head-loss coefficient k_h, dimensionless")
-    fanning_coefficient: Positive = Field(0.0457, le=10.0, description="C_f of f_f = C_f Re^n (Martini), dimensionless")
+    fanning_coefficient: Positive = Field(0.0457, ge=1e-3, le=1.0, description="C_f of f_f = C_f Re^n (Martini), dimensionless")
     fanning_exponent: float = Field(-0.2, ge=-1.0, le=0.0, description="n of f_f = C_f Re^n (Martini: -0.2; laminar -1), dimensionless")
     friction_model: Literal["reynolds", "turbulent"] = Field(
         "reynolds", description="'reynolds': laminar 16/Re below the crossover, C_f Re^n above; 'turbulent': C_f Re^n always")
@@ -133,6 +136,9 @@ class Cooler(Strict):
         if self.inner_diameter_m >= self.outer_diameter_m:
             raise _Invalid(f"inner_diameter_m ({self.inner_diameter_m}) must be less than outer_diameter_m ({self.outer_diameter_m})",
                            "inner_diameter_m")
+        if self.outer_diameter_m - self.inner_diameter_m < MIN_LENGTH_M:
+            raise _Invalid(f"the annulus is {self.outer_diameter_m - self.inner_diameter_m:.3g} m wide, less than "
+                           f"{MIN_LENGTH_M:g} m", "inner_diameter_m")
         return self
 
     @property
@@ -160,16 +166,16 @@ class Engine(Strict):
     displacer: Moving = Field(description="the displacer and its magnetic spring")
     piston: Moving = Field(description="the power piston and its magnetic spring")
     rod: Rod = Field(Rod(), description="displacer gas-spring rod (absent in the lab rig)")
-    compression_volume_m3: Positive = Field(le=MAX_VOLUME_M3, description="mean compression volume V_cm, m^3")
-    expansion_volume_m3: Positive = Field(le=MAX_VOLUME_M3, description="mean expansion volume V_em, m^3")
+    compression_volume_m3: Positive = Field(ge=MIN_VOLUME_M3, le=MAX_VOLUME_M3, description="mean compression volume V_cm, m^3")
+    expansion_volume_m3: Positive = Field(ge=MIN_VOLUME_M3, le=MAX_VOLUME_M3, description="mean expansion volume V_em, m^3")
     heater_volume_m3: NonNegative = Field(0.0, le=MAX_VOLUME_M3, description="dead volume of the heater V_h, m^3")
     regenerator_volume_m3: NonNegative = Field(0.0, le=MAX_VOLUME_M3, description="dead volume of the regenerator V_R, m^3")
     cooler_volume_m3: NonNegative = Field(0.0, le=MAX_VOLUME_M3, description="dead volume of the cooler V_k, m^3")
-    mean_pressure_pa: Positive = Field(le=1e8, description="P_m, Pa (at most 1000 bar)")
-    cold_temperature_k: Positive = Field(le=1000.0, description="T_k, K")
-    hot_temperature_k: Positive = Field(le=1e4, description="T_h, K, used when no TEC drives the hot end (model, stability; at most 10,000 K)")
-    gas_density_kg_m3: Positive = Field(le=1000.0, description="rho of eq. 2.33, kg/m^3")
-    gravity_m_s2: Positive = Field(9.81, le=100.0, description="gravitational acceleration g, m/s^2")
+    mean_pressure_pa: Positive = Field(ge=100.0, le=1e8, description="P_m, Pa (1 mbar to 1000 bar)")
+    cold_temperature_k: Positive = Field(ge=1.0, le=1000.0, description="T_k, K")
+    hot_temperature_k: Positive = Field(ge=1.0, le=1e4, description="T_h, K, used when no TEC drives the hot end (model, stability; at most 10,000 K)")
+    gas_density_kg_m3: Positive = Field(ge=1e-3, le=1000.0, description="rho of eq. 2.33, kg/m^3")
+    gravity_m_s2: Positive = Field(9.81, ge=0.1, le=100.0, description="gravitational acceleration g, m/s^2")
     cooler: Cooler = Field(description="the channel the working gas flows through")
     load: Load = Field(description="the load damping the power piston")
     displacer_friction_n_s_per_m: NonNegative = Field(0.0, le=1e4, description="linear friction on the displacer rod, N s/m")
@@ -309,6 +315,26 @@ class Tec(Strict):
     def _setpoint(self):
         if not self.limits.min_c <= self.setpoint_c <= self.limits.max_c:
             raise _Invalid(f"setpoint_c {self.setpoint_c} is outside limits [{self.limits.min_c}, {self.limits.max_c}]", "setpoint_c")
+        return self
+
+    @model_validator(mode="after")
+    def _thermistor_reads_the_range(self):
+        """Over [min_c, max_c] the thermistor's resistance is measurable, falls with temperature and inverts."""
+        from drivers.tec import thermistor as models
+        th = self.thermistor
+        temps = np.linspace(self.limits.min_c, self.limits.max_c, 9)
+        try:
+            model = models.BetaThermistor(th.r0_ohm, th.t0_c, th.beta_k) if th.model == "beta" else models.SteinhartHart(th.a, th.b, th.c)
+            with np.errstate(all="ignore"):
+                r = np.asarray(model.resistance_ohm(temps), dtype=float)
+                back = np.asarray(model.temperature_c(r), dtype=float) if np.all(np.isfinite(r) & (r > 0)) else None
+        except (ValueError, ArithmeticError) as exc:  # drivers' ConfigError is a ValueError
+            raise _Invalid(f"the {th.model} model cannot be evaluated over the limits ({exc})", "thermistor") from None
+        if back is None or not np.all((r >= 0.1) & (r <= 1e8)) or not np.all(np.diff(r) < 0) \
+                or not np.allclose(back, temps, atol=0.01):
+            raise _Invalid(f"the {th.model} model gives {_excerpt([float(f'{x:.4g}') for x in r[[0, -1]]])} ohm at "
+                           f"{self.limits.min_c:g} and {self.limits.max_c:g} C: a thermistor must fall from at most "
+                           f"100 Mohm to at least 0.1 ohm over the limits and invert", "thermistor")
         return self
 
 
@@ -732,8 +758,13 @@ def check_simulation(setup: Setup, text: str | None = None, source: str = "<setu
     UserError
         With one line naming ``source``, the parameter and what to do.
     """
-    failure = _simulation_failure(setup.engine, _hot_temperatures_k(setup), _pluck_amplitude_m(setup),
-                                  _probe_excursion_m(setup))
+    try:
+        with np.errstate(all="ignore"):
+            failure = _simulation_failure(setup.engine, _hot_temperatures_k(setup), _pluck_amplitude_m(setup),
+                                          _probe_excursion_m(setup))
+    except (ArithmeticError, ValueError, RuntimeError) as exc:  # LinAlgError is a ValueError
+        raise UserError(f"{source}: engine: the engine's equations cannot be evaluated with these values "
+                        f"({type(exc).__name__}: {_cut(str(exc), 80)}); look for a value far from the lab setups'") from None
     if failure is None:
         return
     quantity, problem, advice = failure

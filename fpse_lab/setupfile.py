@@ -595,8 +595,8 @@ def _load_yaml(text: str, source: str):
         loader.dispose()
 
 
-def _locate(root, loc: tuple) -> tuple[list[str], object]:
-    """The setup keys of a pydantic error location and the YAML mark of the value (or key) there.
+def _locate(root, loc: tuple, at_key: bool = False) -> tuple[list[str], object]:
+    """The setup keys of a pydantic error location and the YAML mark of the value (``at_key``: the key) there.
 
     Discriminator tags that pydantic puts in locations (``steinhart_hart``, ``ramp``) are not
     keys of the file and are dropped; a key absent from the file (missing, or defaulted) is
@@ -621,7 +621,7 @@ def _locate(root, loc: tuple) -> tuple[list[str], object]:
             node = None
             continue
         key_node, node = found
-        mark = (key_node if i == len(loc) - 1 else node).start_mark
+        mark = (key_node if at_key and i == len(loc) - 1 else node).start_mark
     return keys, mark
 
 
@@ -662,7 +662,7 @@ def _validation_error(exc: ValidationError, root, source: str) -> UserError:
         msg = err["msg"].removeprefix("Value error, ")
     else:
         msg = f"{err['msg']}, got {_excerpt(err['input'])}"
-    keys, mark = _locate(root, loc)
+    keys, mark = _locate(root, loc, at_key=err["type"] == "extra_forbidden")
     at = f":{mark.line + 1}:{mark.column + 1}" if mark is not None else ""
     return UserError(f"{source}{at}: {_where(keys)}: {msg}{more}")
 
@@ -703,12 +703,16 @@ def read_setup_text(path: str | Path) -> str:
         raise UserError(f"{path}: is a folder, not a setup file") from None
     except (OSError, ValueError) as exc:
         raise UserError(f"{path}: cannot read setup file: {getattr(exc, 'strerror', None) or exc}") from None
-    with open(fd, "rb", closefd=True) as fh:
+    try:
         mode = os.fstat(fd).st_mode
         if stat.S_ISDIR(mode):
             raise UserError(f"{path}: is a folder, not a setup file")
         if not stat.S_ISREG(mode):
             raise UserError(f"{path}: not a regular file (a device, pipe or socket); a setup is read from a file")
+    except BaseException:
+        os.close(fd)
+        raise
+    with open(fd, "rb", closefd=True) as fh:
         try:
             data = fh.read(MAX_SETUP_BYTES + 1)
         except OSError as exc:

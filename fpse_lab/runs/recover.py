@@ -1,4 +1,4 @@
-"""Finish a run file whose writer died (SIGKILL, power loss), in place and without rewriting data.
+"""Finish a run file whose writer died (SIGKILL, power loss), or salvage a damaged one into a new file.
 
 What a killed run looks like: the SWMR writer sets the superblock's file-consistency flags
 (bit 0 "open for write", bit 2 "open for SWMR write") and only a clean close clears them, so
@@ -12,22 +12,46 @@ finishes the run: status 'running' becomes 'aborted' with ``recovered_time`` and
 saying so, ``end_time`` is the start time plus the last sample's time, and the datasets of each
 stream are truncated to their common length (a kill in the middle of a flush can leave one
 field a block longer than the others).
+
+That in-place repair is done only to a file that reads back whole. Anything else -- a file
+whose end was never written (a write error, a full disk, ``ulimit -f``), a checksum error, an
+unreadable group or chunk, a contiguous dataset that cannot be cut -- is never modified:
+``recover_run`` copies everything that can still be read (attributes, setup, every event row
+that parses, each stream up to its first unreadable or missing chunk) into a new, valid run
+file beside it, ``<name>.recovered.h5``, written by the project's own ``RunWriter``, and says
+what was lost. A file with nothing to copy (no run header) is refused.
+
+SWMR readers retry a metadata block whose checksum fails, with a growing sleep (HDF5's
+default of 100 attempts takes minutes on a damaged file); ``open_readonly`` lowers that to
+``SWMR_READ_ATTEMPTS`` so a damaged file is an error in milliseconds, not a hang.
 """
 
 from __future__ import annotations
 
+import ctypes
 import fcntl
+import json
+import math
 import os
+import shutil
 import socket
 import struct
+import tempfile
 from dataclasses import dataclass, field
 from datetime import datetime, timedelta
+from functools import lru_cache
 from pathlib import Path
 
 import h5py
 
 from fpse_lab.errors import UserError
-from fpse_lab.runs.writer import LIBVER, field_names, finish_run, now_iso, stream_groups
+from fpse_lab.runs.h5channel import H5_ERRORS
+from fpse_lab.runs.h5channel import python_value as _python
+from fpse_lab.runs.writer import (
+    FIELD_DTYPES, LIBVER, STOP_STATUSES, RunWriter, field_names, finish_run, now_iso, stream_groups,
+)
+
+SWMR_READ_ATTEMPTS = 24  # retries sleep 1, 2, 4 ... ns: 24 attempts wait ~30 ms in all (HDF5's 100: minutes)
 
 SIGNATURE = b"\x89HDF\r\n\x1a\n"
 FLAG_WRITE, FLAG_SWMR_WRITE = 0b001, 0b100  # superblock file-consistency flags
@@ -115,17 +139,63 @@ class RecoverReport:
     status_before: str | None
     status_after: str | None
     actions: list[str] = field(default_factory=list)
+    output: Path | None = None  # the new file a damaged run was salvaged into (the original is untouched)
+    lost: list[str] = field(default_factory=list)  # what could not be read from a damaged run
 
     @property
     def changed(self) -> bool:
         return bool(self.actions)
 
     def __str__(self) -> str:
+        if self.output is not None:
+            lines = [f"{self.path}: damaged; salvaged into {self.output} (status {self.status_after!r}); "
+                     f"the original is left as it was"]
+            lines += [f"  {a}" for a in self.actions] + [f"  lost: {item}" for item in self.lost]
+            return "\n".join(lines)
         if not self.actions:
             return f"{self.path}: nothing to recover (status {self.status_before!r})"
         lines = [f"{self.path}: status {self.status_before!r} -> {self.status_after!r}"]
         return "\n".join(lines + [f"  {a}" for a in self.actions])
 
+
+# --------------------------------------------------------------------------- opening without hanging
+
+@lru_cache(maxsize=1)
+def _set_read_attempts():
+    """``H5Pset_metadata_read_attempts`` of the HDF5 library h5py runs on (h5py does not wrap it), or None."""
+    try:
+        with open("/proc/self/maps") as maps:
+            paths = {line.split()[-1] for line in maps if "libhdf5" in line and "_hl" not in line}
+    except OSError:
+        return None
+    for path in sorted(paths):
+        try:
+            fun = ctypes.CDLL(path).H5Pset_metadata_read_attempts
+        except (OSError, AttributeError):
+            continue
+        fun.argtypes, fun.restype = [ctypes.c_int64, ctypes.c_uint], ctypes.c_int
+        return fun
+    return None
+
+
+def open_readonly(path: str | os.PathLike, swmr: bool = False) -> h5py.File:
+    """``h5py.File(path, "r", swmr=swmr)``, with SWMR metadata retries bounded (``SWMR_READ_ATTEMPTS``).
+
+    Raises h5py's own errors (``OSError``...); callers turn them into ``UserError``.
+    """
+    if not swmr:
+        return h5py.File(path, "r")
+    fun = _set_read_attempts()
+    if fun is None:
+        return h5py.File(path, "r", swmr=True)
+    fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
+    if fun(fapl.id, SWMR_READ_ATTEMPTS) < 0:
+        return h5py.File(path, "r", swmr=True)
+    fid = h5py.h5f.open(os.fsencode(path), h5py.h5f.ACC_RDONLY | h5py.h5f.ACC_SWMR_READ, fapl=fapl)
+    return h5py.File(fid)
+
+
+# --------------------------------------------------------------------------- whose file is it
 
 def _check_not_in_use(path: Path, sb: Superblock) -> None:
     """Refuse to touch a file that a live process is writing or has open."""
@@ -137,10 +207,25 @@ def _check_not_in_use(path: Path, sb: Superblock) -> None:
             raise UserError(f"{path}: the file is open in another process; close it first") from None
     if not sb.flags & FLAG_SWMR_WRITE:
         return
-    with h5py.File(path, "r", swmr=True) as f:  # a SWMR writer drops its lock: ask who wrote it
-        pid, host = f.attrs.get("writer_pid"), f.attrs.get("writer_host")
-    if pid is not None and host == socket.gethostname() and _alive(int(pid)):
-        raise UserError(f"{path}: still being written by process {pid}; recover only a run whose writer died")
+    try:
+        with open_readonly(path, swmr=True) as f:  # a SWMR writer drops its lock: ask who wrote it
+            attrs = {key: f.attrs.get(key) for key in ("writer_pid", "writer_host")}
+    except H5_ERRORS:
+        return  # unreadable: no live writer keeps a file in that state
+    if writer_alive(attrs):
+        raise UserError(f"{path}: still being written by process {attrs['writer_pid']}; recover only a run whose writer died")
+
+
+def writer_alive(attrs) -> bool:
+    """True if the ``writer_pid`` / ``writer_host`` attributes name a live process on this machine."""
+    pid, host = attrs.get("writer_pid"), attrs.get("writer_host")
+    if isinstance(host, bytes):
+        host = host.decode("utf-8", "replace")
+    try:
+        pid = int(pid)
+    except (TypeError, ValueError):
+        return False
+    return pid > 0 and host == socket.gethostname() and _alive(pid)
 
 
 def _alive(pid: int) -> bool:
@@ -150,16 +235,26 @@ def _alive(pid: int) -> bool:
         return False
     except PermissionError:
         return True
+    except OverflowError:
+        return False
     return True
 
+
+# --------------------------------------------------------------------------- finishing in place
 
 def _end_time(f: h5py.File) -> str:
     """The start time plus the time of the last sample of any stream."""
     last = max((float(g["time"][-1]) for g in stream_groups(f).values() if g["time"].shape[0]), default=0.0)
-    start = f.attrs.get("start_time")
-    if not start:
+    return _after_start(f.attrs.get("start_time"), last)
+
+
+def _after_start(start, seconds: float) -> str:
+    if isinstance(start, bytes):
+        start = start.decode("utf-8", "replace")
+    try:
+        return (datetime.fromisoformat(start) + timedelta(seconds=seconds)).isoformat(timespec="microseconds")
+    except (TypeError, ValueError, OverflowError):
         return now_iso()
-    return (datetime.fromisoformat(start) + timedelta(seconds=last)).isoformat(timespec="microseconds")
 
 
 def _truncate_streams(f: h5py.File) -> list[str]:
@@ -175,20 +270,53 @@ def _truncate_streams(f: h5py.File) -> list[str]:
 
 
 def recover_run(path: str | os.PathLike) -> RecoverReport:
-    """Make a killed run's file openable by any HDF5 reader and mark it 'aborted', in place.
+    """Make a killed run's file openable by any HDF5 reader and mark it 'aborted', in place;
+    salvage a damaged one into a new file beside it.
 
-    A file that is already closed and finished (status 'complete', 'aborted' or 'failed')
-    is left alone and the report says so.
+    A file that is already closed, finished (status 'complete', 'aborted' or 'failed') and
+    whole is left alone and the report says so. A file that is damaged (truncated, checksum
+    errors, unreadable parts) is never modified: what can be read is copied into
+    ``<name>.recovered.h5`` (``RecoverReport.output``), and ``RecoverReport.lost`` says what
+    could not be.
+
+    Parameters
+    ----------
+    path
+        The run file.
+
+    Returns
+    -------
+    RecoverReport
+        What was done; ``str()`` of it is the command line's output.
+
+    Raises
+    ------
+    UserError
+        If the file is missing, not HDF5, in use by another process, or has nothing that can
+        be recovered; or the salvaged copy cannot be written.
     """
     path = Path(path)
     if not path.is_file():
         raise UserError(f"{path}: no such run file")
-    sb = read_superblock(path)
+    try:
+        sb = read_superblock(path)
+    except OSError as e:
+        raise UserError(f"{path}: cannot read run file ({e.strerror or e})") from None
     if sb is None:
         raise UserError(f"{path}: not an HDF5 run file (no version 2/3 HDF5 superblock)")
-    if os.path.getsize(path) < sb.eof:
-        raise UserError(f"{path}: truncated file ({os.path.getsize(path)} bytes, HDF5 expects {sb.eof})")
     _check_not_in_use(path, sb)
+    size = os.path.getsize(path)
+    if size < sb.eof:
+        return _salvage(path, sb, f"truncated: {size} of {sb.eof} bytes written (a write error or a full disk?)")
+    try:
+        with _opened(path, sb) as f:
+            damage = _damage(f, size)
+    except UserError:
+        raise
+    except H5_ERRORS as e:
+        return _salvage(path, sb, f"unreadable ({_short(e)})")
+    if damage:
+        return _salvage(path, sb, damage)
     actions = []
     if sb.flags:
         clear_consistency_flags(path, sb)
@@ -210,3 +338,278 @@ def recover_run(path: str | os.PathLike) -> RecoverReport:
             after = "aborted"
             actions.append(f"status 'running' -> 'aborted', end_time {end_time} (last sample)")
     return RecoverReport(path, before, after, actions)
+
+
+class _opened:
+    """The file opened read-only as it is: SWMR if a SWMR writer left it, a flag-cleared temporary copy otherwise."""
+
+    def __init__(self, path: Path, sb: Superblock):
+        self.path, self.sb, self.tmp = path, sb, None
+
+    def __enter__(self) -> h5py.File:
+        if self.sb.flags & FLAG_SWMR_WRITE or not self.sb.flags:
+            self.f = open_readonly(self.path, swmr=bool(self.sb.flags))
+            return self.f
+        self.tmp = tempfile.mkdtemp(prefix="fpse-lab-recover-")
+        copy = Path(self.tmp) / self.path.name
+        shutil.copyfile(self.path, copy)
+        clear_consistency_flags(copy, self.sb)
+        self.f = open_readonly(copy)
+        return self.f
+
+    def __exit__(self, *exc) -> None:
+        try:
+            self.f.close()
+        finally:
+            if self.tmp:
+                shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def _short(e: BaseException) -> str:
+    return (str(e).strip() or type(e).__name__)[:160]
+
+
+def _damage(f: h5py.File, size: int) -> str | None:
+    """Why the file cannot be finished in place (None: it reads back whole and can be)."""
+    if "status" not in f.attrs:
+        return None  # not a run file: recover_run refuses it with its own message
+    f.attrs.get("start_time")
+    f["setup"][()]
+    if "events" in f:
+        f["events"][()]
+    for name, group in stream_groups(f).items():
+        datasets = [group[n] for n in ["time", *field_names(group)]]
+        lengths = {ds.shape[0] for ds in datasets}
+        for ds in datasets:
+            dict(ds.attrs)
+            held, why = _readable_prefix(ds, size)
+            if why:
+                return f"{ds.name}: {why}"
+            if len(lengths) > 1 and (ds.chunks is None or ds.maxshape[0] is not None):
+                return f"{ds.name} cannot be cut to the stream's common length (not a chunked, resizable dataset)"
+    if "analysis" in f:
+        for ds in f["analysis"].values():
+            ds[()]
+    return None
+
+
+def _readable_prefix(ds: h5py.Dataset, size: int) -> tuple[int, str | None]:
+    """(leading samples stored inside the file's ``size`` bytes, why the rest is not, or None)."""
+    n = int(ds.shape[0]) if ds.ndim == 1 else 0
+    if ds.ndim != 1 or ds.dtype.kind not in "fiubV":
+        return 0, f"shape {ds.shape}, dtype {ds.dtype}: not a run file's dataset"
+    if n == 0:
+        return 0, None
+    if ds.chunks is None:
+        offset = ds.id.get_offset()
+        if offset is None or offset + n * ds.dtype.itemsize > size:
+            return 0, "its contiguous storage is not in the file"
+        return n, None
+    length = int(ds.chunks[0])
+    raw = ds.id.get_create_plist().get_nfilters() == 0
+    chunks = sorted((ds.id.get_chunk_info(i) for i in range(ds.id.get_num_chunks())), key=lambda c: c.chunk_offset[0])
+    good = 0
+    for c in chunks:
+        if c.chunk_offset[0] != good or c.byte_offset is None or c.byte_offset + c.size > size \
+                or (raw and c.size != length * ds.dtype.itemsize):
+            break
+        good += length
+    if good >= n:
+        return n, None
+    return good, f"samples from {good} on are not stored in the file ({n} claimed)"
+
+
+# --------------------------------------------------------------------------- salvaging into a new file
+
+def _salvage_path(path: Path) -> Path:
+    out = path.with_name(f"{path.stem}.recovered.h5")
+    k = 1
+    while out.exists():
+        out = path.with_name(f"{path.stem}.recovered-{k}.h5")
+        k += 1
+    return out
+
+
+_SCALE_ATTRS = {"CLASS", "NAME", "REFERENCE_LIST", "DIMENSION_LIST"}
+_WRITER_ATTRS = {"status", "reason", "end_time", "start_time", "setup_name", "setup_path", "software_version",
+                 "metadata_json"}
+BLOCK = 1 << 20  # samples copied per block document
+
+
+def _salvage(path: Path, sb: Superblock, why: str) -> RecoverReport:
+    """Copy what can be read of a damaged run into a new file beside it (see the module docstring)."""
+    tmp = tempfile.mkdtemp(prefix="fpse-lab-salvage-")
+    out = _salvage_path(path)
+    try:
+        work = Path(tmp) / path.name
+        shutil.copyfile(path, work)
+        with open(work, "r+b") as fh:  # pad a truncated copy to where HDF5 expects its end: reads there find zeros
+            fh.truncate(max(sb.eof, os.path.getsize(work)))
+        if sb.flags:
+            clear_consistency_flags(work, sb)
+        try:
+            f = open_readonly(work)
+        except H5_ERRORS as e:
+            raise UserError(f"{path}: cannot be recovered: HDF5 cannot open it at all ({_short(e)})") from None
+        with f:
+            return _copy_readable(f, path, out, min(os.path.getsize(path), sb.eof), why)
+    except OSError as e:
+        _remove(out)
+        raise UserError(f"{path}: cannot write the salvaged copy {out} ({e.strerror or e})") from None
+    except BaseException:
+        _remove(out)
+        raise
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _remove(path: Path) -> None:
+    try:
+        path.unlink()
+    except OSError:
+        pass
+
+
+def _try(lost: list[str], what: str, fun, default=None):
+    try:
+        return fun()
+    except H5_ERRORS as e:
+        lost.append(f"{what} ({_short(e)})")
+        return default
+
+
+def _copy_readable(f: h5py.File, path: Path, out: Path, size: int, why: str) -> RecoverReport:
+    from fpse_lab import __version__
+    from fpse_lab.runs.reader import events_from_rows
+
+    lost: list[str] = [why]
+    attrs = _try(lost, "the root attributes", lambda: {k: _python(v) for k, v in f.attrs.items()}, {})
+    before = attrs.get("status")
+    if not isinstance(before, str):
+        lost.append("the run's status")
+        before = None
+    setup = _try(lost, "/setup", lambda: _python(f["setup"][()]), None)
+    rows = []
+    if _try(lost, "/events", lambda: "events" in f, False):
+        table = _try(lost, "/events", lambda: f["events"])
+        if table is not None:
+            n, problem = _try(lost, "/events", lambda: _readable_prefix(table, size), (0, None))
+            if problem:
+                lost.append(f"/events: {problem}")
+            rows = _try(lost, "/events", lambda: table[:n], [])
+    events, problems = events_from_rows(rows)
+    lost += problems
+
+    streams = {}
+    groups = _try(lost, "the list of streams", lambda: stream_groups(f), {})
+    for name, group in groups.items():
+        spec = _try(lost, f"stream {name!r}", lambda: _stream_spec(group, size, lost))
+        if spec is not None:
+            streams[name] = spec
+
+    if not any(s["length"] for s in streams.values()):
+        raise UserError(f"{path}: cannot be recovered: not one sample of it can be read ({why}); left as it was")
+    setup = "" if setup is None else setup
+    start = attrs.get("start_time") if isinstance(attrs.get("start_time"), str) else now_iso()
+    try:
+        metadata = json.loads(attrs.get("metadata_json", "{}"))
+    except (TypeError, ValueError):
+        metadata = None
+    if not isinstance(metadata, dict):
+        lost.append("metadata_json (not a JSON object)")
+        metadata = {}
+    status = "aborted" if before not in STOP_STATUSES else before
+    last = 0.0
+    with RunWriter(out, flush_interval_s=math.inf) as writer:
+        writer({"kind": "start", "time": start, "setup_name": str(attrs.get("setup_name", "")), "setup_text": str(setup),
+                "setup_path": str(attrs.get("setup_path", "")), "software_version": str(attrs.get("software_version", __version__)),
+                "metadata": metadata})
+        writer({"kind": "descriptor", "streams": {name: s["descriptor"] for name, s in streams.items()}})
+        for name, s in streams.items():
+            for a in range(0, s["length"], BLOCK):
+                b = min(s["length"], a + BLOCK)
+                block = {key: ds[a:b] for key, ds in s["datasets"].items()}
+                writer({"kind": "block", "stream": name, "time": block.pop("time"), "data": block})
+            if s["length"]:
+                last = max(last, float(s["datasets"]["time"][s["length"] - 1]))
+        for e in events:
+            writer({"kind": "event", "time_s": e.time_s, "event": e.kind, "detail": e.detail})
+        reason = (attrs.get("reason") if before in STOP_STATUSES else
+                  "the writer died while the run was running" if before == "running" else "its status is lost")
+        writer({"kind": "stop", "time": _after_start(start, last) if before == "running" or "end_time" not in attrs
+                else str(attrs["end_time"]), "status": status, "reason": f"recovered from a damaged file: {why}; {reason}"})
+    actions = [f"copied {sum(s['length'] for s in streams.values())} samples of {len(streams)} streams and "
+               f"{len(events)} events into {out}"]
+    with h5py.File(out, "r+", libver=LIBVER) as g:
+        for key, value in attrs.items():
+            if key not in _WRITER_ATTRS:
+                g.attrs[key] = value if isinstance(value, (str, bool, int, float)) else json.dumps(value)
+        for name, s in streams.items():
+            for key, ds_attrs in s["dataset_attrs"].items():
+                for k, v in ds_attrs.items():
+                    if k not in g[name][key].attrs:
+                        g[name][key].attrs[k] = v
+        analyses = _try(lost, "/analysis", lambda: dict(f["analysis"].items()) if "analysis" in f else {}, {})
+        for aname, ds in analyses.items():
+            text = _try(lost, f"/analysis/{aname}", lambda: ds[()])
+            if text is not None:
+                new = g.require_group("analysis").create_dataset(aname, data=text, dtype=h5py.string_dtype("utf-8"))
+                for k, v in _try(lost, f"/analysis/{aname}", lambda: dict(ds.attrs), {}).items():
+                    new.attrs[k] = v
+        g.attrs["recovered_from"] = str(path)
+        g.attrs["recovered_time"] = now_iso()
+        g.attrs["recovery_lost"] = json.dumps(lost)
+    return RecoverReport(path, before, status, actions, out, lost)
+
+
+def _stream_spec(group: h5py.Group, size: int, lost: list[str]) -> dict | None:
+    """What of a stream group can be copied: its descriptor, datasets, common readable length."""
+    rate = float(group.attrs.get("sample_rate_hz", math.nan))
+    attrs = {k: _python(v) for k, v in group.attrs.items() if k != "sample_rate_hz" and k not in _SCALE_ATTRS}
+    datasets, fields, ds_attrs, lengths = {}, {}, {}, []
+    for key in ["time", *field_names(group)]:
+        ds = _try(lost, f"{group.name}/{key}", lambda: group[key])
+        if ds is None:
+            if key == "time":
+                return None
+            continue
+        n, problem = _readable_prefix(ds, size)
+        if problem:
+            lost.append(f"{ds.name}: {problem}")
+        n = _readable_rows(ds, n)
+        if ds.dtype.kind not in "fiub":
+            lost.append(f"{ds.name}: not numbers")
+            continue
+        a = {k: _python(v) for k, v in ds.attrs.items() if k not in _SCALE_ATTRS and k != "t0_s"}
+        datasets[key], lengths = ds, lengths + [n]
+        ds_attrs[key] = {k: v for k, v in a.items() if k not in ("units", "sample_rate_hz", "description")}
+        if key != "time":
+            dtype = ds.dtype.name if ds.dtype.name in FIELD_DTYPES else "float64"
+            fields[key] = {"units": str(a.get("units", "")), "dtype": dtype, "description": str(a.get("description", ""))}
+    if "time" not in datasets:
+        return None
+    length = min(lengths)
+    if len(set(lengths)) > 1:
+        lost.append(f"{group.name}: datasets cut to their common readable length {length} "
+                    f"(from {', '.join(str(n) for n in lengths)})")
+    return {"descriptor": {"sample_rate_hz": None if math.isnan(rate) else rate, "fields": fields, "attrs": attrs},
+            "datasets": datasets, "dataset_attrs": ds_attrs, "length": length}
+
+
+def _readable_rows(ds: h5py.Dataset, n: int) -> int:
+    """The longest prefix of the first ``n`` rows that reads without an error (checked block by block)."""
+    step = int(ds.chunks[0]) if ds.chunks else max(n, 1)
+    good = 0
+    while good < n:
+        stop = min(n, good + max(step, BLOCK // step * step))
+        try:
+            ds[good:stop]
+        except H5_ERRORS:
+            for a in range(good, stop, step):  # find the first bad chunk in the block
+                try:
+                    ds[a:min(stop, a + step)]
+                except H5_ERRORS:
+                    return a
+            return stop
+        good = stop
+    return n

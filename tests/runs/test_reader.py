@@ -1,4 +1,5 @@
 import os
+import subprocess
 
 import h5py
 import numpy as np
@@ -65,9 +66,13 @@ def test_write_analysis_leaves_raw_data_byte_identical(finished_run):
 
 def test_write_analysis_refuses_a_running_run(finished_run):
     with h5py.File(finished_run, "r+", libver=("v110", "v110")) as f:
-        f.attrs["status"] = "running"
-    with pytest.raises(UserError, match="still running"):
+        f.attrs["status"] = "running"  # written by this (live) process
+    with pytest.raises(UserError, match=r"still running.*identify --no-store"):
         write_analysis(finished_run, {"k": 1.0}, "0.2.0")
-    set_superblock_flags(finished_run, 0b101)  # writer live or killed
-    with pytest.raises(UserError, match="recover"):
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    with h5py.File(finished_run, "r+", libver=("v110", "v110")) as f:
+        f.attrs["writer_pid"] = dead.pid
+    set_superblock_flags(finished_run, 0b101)  # the writer was killed
+    with pytest.raises(UserError, match=r"writer died.*fpse-lab recover"):
         write_analysis(finished_run, {"k": 1.0}, "0.2.0")

@@ -30,7 +30,9 @@ import numpy as np
 
 from fpse_lab.errors import UserError
 from fpse_lab.runs.h5channel import H5_ERRORS, H5Channel, damaged, python_value as _python, read_samples, stored_length
-from fpse_lab.runs.recover import FLAG_SWMR_WRITE, FLAG_WRITE, read_superblock, recover_run, writer_alive
+from fpse_lab.runs.recover import (
+    FLAG_SWMR_WRITE, FLAG_WRITE, open_readonly, read_superblock, recover_run, writer_alive,
+)
 from fpse_lab.runs.writer import LIBVER, TEXT, field_names, stream_groups, to_json
 
 
@@ -258,9 +260,9 @@ def event_from_row(row, index: int) -> tuple[Event | None, str | None]:
     return Event(time_s, kind, value), None
 
 
-def _h5open(path: Path, source: Path | None = None, **kwargs) -> h5py.File:
+def _h5open(path: Path, source: Path | None = None, swmr: bool = False) -> h5py.File:
     try:
-        return h5py.File(path, "r", **kwargs)
+        return open_readonly(path, swmr)
     except H5_ERRORS as e:
         raise damaged(source or path, "the file", e) from None
 

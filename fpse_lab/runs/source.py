@@ -18,6 +18,7 @@ class Source:
     channels: dict
     events: list = field(default_factory=list)
     run: object | None = None
+    problems: list[str] = field(default_factory=list)  # what is damaged in the file but was read anyway
 
     @property
     def is_run(self) -> bool:
@@ -41,4 +42,4 @@ def open_source(path: str | Path) -> Iterator[Source]:
         return
     from .reader import open_run
     with open_run(path) as run:
-        yield Source(path, run.channels, run.events, run)
+        yield Source(path, run.channels, run.events, run, run.problems)

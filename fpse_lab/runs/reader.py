@@ -31,9 +31,9 @@ import numpy as np
 from fpse_lab.errors import UserError
 from fpse_lab.runs.h5channel import H5_ERRORS, H5Channel, damaged, python_value as _python, read_samples, stored_length
 from fpse_lab.runs.recover import (
-    FLAG_SWMR_WRITE, FLAG_WRITE, open_readonly, read_superblock, recover_run, writer_alive,
+    FLAG_SWMR_WRITE, FLAG_WRITE, global_heap_damage, open_readonly, read_superblock, recover_run, writer_alive,
 )
-from fpse_lab.runs.writer import LIBVER, TEXT, field_names, stream_groups, to_json
+from fpse_lab.runs.writer import LIBVER, STOP_STATUSES, TEXT, field_names, stream_groups, to_json
 
 
 @dataclass(frozen=True)
@@ -59,6 +59,7 @@ def _attrs(obj: h5py.HLObject) -> dict:
 
 
 MAX_SAMPLE_RATE_HZ = 1e9  # a stream's sample_rate_hz attribute above this is not a rate
+RUN_STATUSES = ("running", *STOP_STATUSES)
 
 
 class Stream:
@@ -74,6 +75,12 @@ class Stream:
         self.sample_rate_hz: float | None = None if math.isnan(rate) else rate  # None: irregular
         self.fields = {name: H5Channel(group[name], name, source, live) for name in field_names(group)}
         self._time = H5Channel(group["time"], "time", source, live)
+        for ch in self.fields.values():  # a sampled field has its stream's rate
+            if self.sample_rate_hz is not None and ch.sample_rate_hz != self.sample_rate_hz:
+                if not math.isnan(ch.sample_rate_hz):
+                    raise UserError(f"{source}: damaged run file: {ch.dataset.name} has sample_rate_hz = {ch.sample_rate_hz}, "
+                                    f"its stream {self.sample_rate_hz}")
+                ch.sample_rate_hz = self.sample_rate_hz
 
     def __len__(self) -> int:
         """Samples present in the time axis and every field (a live file may be mid-append)."""
@@ -112,6 +119,9 @@ class Run:
         #: What is wrong with the file but was read anyway (damaged event rows, uneven streams).
         self.problems: list[str] = []
         self.attrs = _attrs(file)
+        if self.attrs.get("status") not in RUN_STATUSES:
+            raise UserError(f"{path}: damaged run file: its status is {str(self.attrs.get('status'))[:40]!r}, "
+                            f"not one of {', '.join(RUN_STATUSES)}")
         self.streams = {name: Stream(group, path, self.live) for name, group in stream_groups(file).items()}
         channels = self.streams.get("channels")
         if channels is not None and channels.sample_rate_hz is None:
@@ -140,7 +150,7 @@ class Run:
     def metadata(self) -> dict:
         try:
             value = json.loads(self.attrs.get("metadata_json", "{}"))
-        except ValueError:
+        except (TypeError, ValueError):
             value = None
         if not isinstance(value, dict):
             self._problem("the metadata_json attribute is not a JSON object; ignored")
@@ -295,6 +305,10 @@ def open_run(path: str | os.PathLike) -> Run:
         raise UserError(f"{path}: cannot read run file ({e.strerror or e})") from None
     if sb is None:
         raise UserError(f"{path}: not an fpse-lab run file (no HDF5 1.10 superblock)")
+    heaps = global_heap_damage(path, sb)
+    if heaps:  # HDF5 would loop forever reading it
+        raise UserError(f"{path}: damaged run file: the global heap at byte {heaps[0].collection} (attributes, /setup) "
+                        f"is broken; `fpse-lab recover {path}` copies what can be read into a new file")
     size = os.path.getsize(path)  # after reading the superblock: a live file only grows
     if size < sb.eof:
         raise UserError(f"{path}: truncated file ({size} bytes, HDF5 expects {sb.eof}): its end was never written "

@@ -32,6 +32,7 @@ import ctypes
 import fcntl
 import json
 import math
+import mmap
 import os
 import shutil
 import socket
@@ -120,6 +121,67 @@ def read_superblock(path: str | os.PathLike) -> Superblock | None:
                 return Superblock(offset, version, raw[11], eof, raw)
             offset = 512 if offset == 0 else offset * 2
     return None
+
+
+GCOL = b"GCOL"  # signature of a global heap collection (variable-length strings: attributes, /setup)
+_GCOL_MIN = 4096  # H5HG_MINSIZE: the smallest collection HDF5 writes
+
+
+@dataclass(frozen=True)
+class HeapDamage:
+    """A global heap collection whose objects HDF5 cannot walk (it would loop forever or overrun)."""
+
+    collection: int  # file offset of the collection
+    object: int  # file offset of the first object header that does not fit
+    end: int  # file offset where the collection ends
+
+
+def global_heap_damage(path: str | os.PathLike, sb: Superblock) -> list[HeapDamage]:
+    """Every global heap collection of the file that HDF5 could not read back safely.
+
+    Global heap collections are the one kind of HDF5 metadata without a checksum: HDF5 walks
+    their objects by the sizes they record, and a free-space object of size 0 (a flipped bit, a
+    zeroed block) makes that walk loop forever inside ``H5HG__cache_heap_deserialize``. The
+    collections are found by their signature (with version 1, reserved bytes zero and a
+    plausible size, as HDF5 writes them) and walked exactly as HDF5 walks them.
+    """
+    lengths = sb.raw[10]  # size of lengths
+    header, obj_header = 8 + lengths, 8 + lengths
+    out = []
+    with open(path, "rb") as fh:
+        size = os.fstat(fh.fileno()).st_size
+        if size < 16:
+            return out
+        with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as data:
+            pos = data.find(GCOL)
+            while pos != -1:
+                if pos + header <= size and data[pos + 4] == 1 and data[pos + 5:pos + 8] == b"\0\0\0":
+                    length = int.from_bytes(data[pos + 8:pos + 8 + lengths], "little")
+                    end = pos + length
+                    if _GCOL_MIN <= length and end <= size:
+                        p = pos + header
+                        while p < end and p + obj_header <= end:
+                            index = int.from_bytes(data[p:p + 2], "little")
+                            n = int.from_bytes(data[p + 8:p + 8 + lengths], "little")
+                            need = obj_header + (n + 7) // 8 * 8 if index else n
+                            if need <= 0 or p + need > end:
+                                out.append(HeapDamage(pos, p, end))
+                                break
+                            p += need
+                pos = data.find(GCOL, pos + 4)
+    return out
+
+
+def repair_global_heaps(path: str | os.PathLike, damage: list[HeapDamage]) -> None:
+    """Make each damaged collection walkable: its objects from the first bad one on become free space.
+
+    Only ever applied to a temporary copy: variable-length values stored there are lost (read
+    back as an error), everything else of the collection stays.
+    """
+    with open(path, "r+b") as fh:
+        for d in damage:
+            fh.seek(d.object)
+            fh.write(struct.pack("<HH4xQ", 0, 0, d.end - d.object))
 
 
 def clear_consistency_flags(path: str | os.PathLike, sb: Superblock) -> None:
@@ -304,15 +366,19 @@ def recover_run(path: str | os.PathLike) -> RecoverReport:
         raise UserError(f"{path}: cannot read run file ({e.strerror or e})") from None
     if sb is None:
         raise UserError(f"{path}: not an HDF5 run file (no version 2/3 HDF5 superblock)")
-    _check_not_in_use(path, sb)
+    heaps = global_heap_damage(path, sb)
+    if not heaps:
+        _check_not_in_use(path, sb)  # reads the writer's attributes: only from a file HDF5 can walk
     size = os.path.getsize(path)
     if size < sb.eof:
         return _salvage(path, sb, f"truncated: {size} of {sb.eof} bytes written (a write error or a full disk?)")
+    if heaps:
+        return _salvage(path, sb, f"a damaged global heap at byte {heaps[0].collection} (attributes, /setup)")
     try:
         with _opened(path, sb) as f:
-            damage = _damage(f, size)
-    except UserError:
-        raise
+            damage = _damage(f, size, path)
+    except UserError as e:
+        raise UserError(f"{e}; recover cannot repair that, the file is left as it was") from None
     except H5_ERRORS as e:
         return _salvage(path, sb, f"unreadable ({_short(e)})")
     if damage:
@@ -369,8 +435,12 @@ def _short(e: BaseException) -> str:
     return (str(e).strip() or type(e).__name__)[:160]
 
 
-def _damage(f: h5py.File, size: int) -> str | None:
-    """Why the file cannot be finished in place (None: it reads back whole and can be)."""
+def _damage(f: h5py.File, size: int, path: Path) -> str | None:
+    """Why the file cannot be finished in place (None: it reads back whole and can be).
+
+    Raises ``UserError`` (naming ``path``) for a file that reads whole but that fpse-lab's
+    reader refuses (values no copy can correct, e.g. a negative sample rate): recover refuses it.
+    """
     if "status" not in f.attrs:
         return None  # not a run file: recover_run refuses it with its own message
     f.attrs.get("start_time")
@@ -390,6 +460,8 @@ def _damage(f: h5py.File, size: int) -> str | None:
     if "analysis" in f:
         for ds in f["analysis"].values():
             ds[()]
+    from fpse_lab.runs.reader import Run
+    Run(f, path).streams  # what the project's reader refuses, recover cannot make right: a UserError
     return None
 
 
@@ -447,6 +519,7 @@ def _salvage(path: Path, sb: Superblock, why: str) -> RecoverReport:
             fh.truncate(max(sb.eof, os.path.getsize(work)))
         if sb.flags:
             clear_consistency_flags(work, sb)
+        repair_global_heaps(work, global_heap_damage(work, sb))  # the zero padding too: a size-0 object loops HDF5
         try:
             f = open_readonly(work)
         except H5_ERRORS as e:

@@ -11,6 +11,7 @@ import json
 import signal
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -102,6 +103,33 @@ def run_docs(seconds: float = 1.0, rate_hz: float = RATE_HZ, status: str = "comp
         if i == 5:
             docs.append({"kind": "event", "time_s": 0.55, "event": "setpoint", "detail": {"from_c": 40, "to_c": 45}})
     return docs + [stop_doc(status)]
+
+
+def killed_copy(src_dir, seconds: float = 0.5, rate_hz: float = 2000.0) -> Path:
+    """The file a writer killed mid-run leaves: status 'running', SWMR flags set, samples flushed.
+
+    Copied from a live RunWriter's file after a flush (one after every block, as a 0.1 s block,
+    0.5 s flush interval run would leave), so it is exactly what SIGKILL would leave.
+    """
+    import shutil
+    import subprocess
+    from unittest import mock
+
+    from fpse_lab.runs.writer import RunWriter
+
+    gone = subprocess.Popen(["true"])
+    gone.wait()  # the pid of a process that has exited: the "killed" writer
+    live, dead = Path(src_dir) / "live.h5", Path(src_dir) / "killed.h5"
+    with RunWriter(live) as writer:
+        docs = run_docs(seconds, rate_hz)[:-1]  # no stop document
+        with mock.patch("fpse_lab.runs.writer.os.getpid", return_value=gone.pid):
+            writer(docs[0])
+        for doc in docs[1:]:
+            writer(doc)
+            writer.flush()  # as often as a real run's flush interval
+        shutil.copyfile(live, dead)
+    live.unlink()
+    return dead
 
 
 def main(path: str, seconds: float) -> None:

@@ -11,7 +11,7 @@ import h5py
 import numpy as np
 import pytest
 import simrun
-from conftest import killed_copy
+from simrun import killed_copy
 
 from fpse_lab.cli import main
 from fpse_lab.errors import UserError

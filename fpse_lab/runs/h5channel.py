@@ -124,9 +124,11 @@ class H5Channel:
 
 
 def python_value(value):
-    """An attribute value as a plain Python object."""
+    """An attribute value as a plain Python object (text always valid UTF-8: a damaged byte becomes U+FFFD)."""
     if isinstance(value, bytes):
         return value.decode("utf-8", "replace")
+    if isinstance(value, str):
+        return value.encode("utf-8", "surrogatepass").decode("utf-8", "replace")
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):

@@ -219,7 +219,10 @@ class Run:
                 self._events = self._read_events()
 
     def close(self) -> None:
-        self._file.close()
+        try:
+            self._file.close()
+        except H5_ERRORS:  # HDF5 may fail to close a damaged file it read; nothing was written
+            pass
         if self._tmpdir:
             shutil.rmtree(self._tmpdir, ignore_errors=True)
 
@@ -333,7 +336,10 @@ def open_run(path: str | os.PathLike) -> Run:
             raise UserError(f"{path}: not an fpse-lab run file (no 'status' attribute or /setup)")
         return Run(f, path, tmpdir)
     except BaseException as exc:
-        f.close()
+        try:
+            f.close()
+        except H5_ERRORS:
+            pass
         if tmpdir:
             shutil.rmtree(tmpdir, ignore_errors=True)
         if isinstance(exc, H5_ERRORS):

@@ -425,10 +425,18 @@ class _opened:
 
     def __exit__(self, *exc) -> None:
         try:
-            self.f.close()
+            _close(self.f)
         finally:
             if self.tmp:
                 shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def _close(f: h5py.File) -> None:
+    """Close a file opened read-only; HDF5 may fail to close a damaged one, which harms nothing."""
+    try:
+        f.close()
+    except H5_ERRORS:
+        pass
 
 
 def _short(e: BaseException) -> str:
@@ -524,8 +532,18 @@ def _salvage(path: Path, sb: Superblock, why: str) -> RecoverReport:
             f = open_readonly(work)
         except H5_ERRORS as e:
             raise UserError(f"{path}: cannot be recovered: HDF5 cannot open it at all ({_short(e)})") from None
-        with f:
-            return _copy_readable(f, path, out, min(os.path.getsize(path), sb.eof), why)
+        try:
+            report = _copy_readable(f, path, out, min(os.path.getsize(path), sb.eof), why)
+        finally:
+            _close(f)
+        from fpse_lab.runs.reader import open_run
+        try:
+            with open_run(out):  # a salvage fpse-lab cannot read would be no recovery
+                pass
+        except UserError as e:
+            raise UserError(f"{path}: cannot be recovered: what can be read of it is not a readable run "
+                            f"({str(e).removeprefix(str(out) + ': ')}); left as it was") from None
+        return report
     except OSError as e:
         _remove(out)
         raise UserError(f"{path}: cannot write the salvaged copy {out} ({e.strerror or e})") from None
@@ -637,8 +655,11 @@ def _copy_readable(f: h5py.File, path: Path, out: Path, size: int, why: str) -> 
 
 def _stream_spec(group: h5py.Group, size: int, lost: list[str]) -> dict | None:
     """What of a stream group can be copied: its descriptor, datasets, common readable length."""
-    rate = float(group.attrs.get("sample_rate_hz", math.nan))
+    rate = _rate(group.attrs.get("sample_rate_hz"))
     attrs = {k: _python(v) for k, v in group.attrs.items() if k != "sample_rate_hz" and k not in _SCALE_ATTRS}
+    if math.isnan(rate) and group.name == "/channels":  # the probe's rate survives on its fields
+        rates = {r for r in (_rate(group[k].attrs.get("sample_rate_hz")) for k in field_names(group)) if not math.isnan(r)}
+        rate = rates.pop() if len(rates) == 1 else rate
     datasets, fields, ds_attrs, lengths = {}, {}, {}, []
     for key in ["time", *field_names(group)]:
         ds = _try(lost, f"{group.name}/{key}", lambda: group[key])
@@ -667,6 +688,15 @@ def _stream_spec(group: h5py.Group, size: int, lost: list[str]) -> dict | None:
                     f"(from {', '.join(str(n) for n in lengths)})")
     return {"descriptor": {"sample_rate_hz": None if math.isnan(rate) else rate, "fields": fields, "attrs": attrs},
             "datasets": datasets, "dataset_attrs": ds_attrs, "length": length}
+
+
+def _rate(value) -> float:
+    """A sample-rate attribute as a rate, or NaN (irregular, or not a rate at all)."""
+    try:
+        rate = float(value)
+    except (TypeError, ValueError):
+        return math.nan
+    return rate if math.isfinite(rate) and 0 < rate <= 1e9 else math.nan
 
 
 def _readable_rows(ds: h5py.Dataset, n: int) -> int:

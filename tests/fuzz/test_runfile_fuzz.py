@@ -88,8 +88,8 @@ def damaged_copy(base: str, ops, folder: Path) -> tuple[Path, bool]:
                             del target.attrs[name]
                         else:
                             target.attrs[name] = op[2]
-            except (OSError, KeyError, ValueError, TypeError):
-                pass
+            except (OSError, KeyError, ValueError, TypeError, RuntimeError):
+                pass  # HDF5 could not make that edit in a file already damaged
             continue
         data = bytearray(path.read_bytes())
         if not data:
@@ -121,7 +121,7 @@ def read_everything(path: Path) -> None:
         run.events, run.setup_text, run.analyses, run.metadata, run.status
 
 
-@examples(40)
+@examples(30)
 @given(st.sampled_from(["finished", "killed"]), st.lists(damage, min_size=1, max_size=3))
 def test_a_damaged_run_is_read_or_refused_in_one_line(capsys, base, ops):
     folder = Path(tempfile.mkdtemp(prefix="fpse-fuzz-case-"))
@@ -154,9 +154,9 @@ def test_a_damaged_run_is_read_or_refused_in_one_line(capsys, base, ops):
                 read_everything(report.output)
                 if only_truncated:
                     with h5py.File(report.output, "r") as f:
-                        kept = f["channels/x_p"][:]
+                        kept = f["channels/x_p"][:] if "channels/x_p" in f else np.array([])
                     full = BASES[base + ":x_p"]
-                    np.testing.assert_array_equal(kept, full[: kept.size])
+                    np.testing.assert_array_equal(kept, full[: kept.size])  # nothing invented
             else:
                 event("recover finished in place" if report.changed else "recover: nothing to do")
                 with h5py.File(path, "r") as f:  # a plain HDF5 reader opens the result

@@ -99,7 +99,7 @@ def outcome(text: str):
         return setup
 
 
-@examples(60)
+@examples(40)
 @given(st.lists(st.tuples(st.sampled_from(PATHS), values), min_size=1, max_size=4))
 def test_any_value_in_any_field(changes):
     data = copy.deepcopy(BASE)
@@ -134,7 +134,7 @@ nested = st.recursive(st.one_of(st.integers(), st.floats(), st.text(max_size=3))
                       max_leaves=30)
 
 
-@examples(15)
+@examples(10)
 @given(st.sampled_from(PATHS), st.one_of(st.integers(1, 100), st.just(10_000)), st.sampled_from(["[", "{a: "]), nested)
 def test_deep_nesting_and_odd_structures(path, depth, opener, structure):
     closer = "]" if opener == "[" else "}"

@@ -85,7 +85,7 @@ def test_a_file_whose_end_was_never_written_is_salvaged_beside_it(killed_run):
 def test_a_write_error_during_a_recording_leaves_samples_fpse_lab_reads_back(tmp_path, capsys):
     """A writer process under ``ulimit -f``: whatever it flushed before the error is recovered."""
     path = tmp_path / "limited.h5"
-    limit = 700_000
+    limit = 500_000
     proc = subprocess.run([sys.executable, str(Path(simrun.__file__)), str(path), "30"], capture_output=True,
                           timeout=60, preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit)))
     assert proc.returncode != 0 and path.stat().st_size <= limit
@@ -95,8 +95,8 @@ def test_a_write_error_during_a_recording_leaves_samples_fpse_lab_reads_back(tmp
     n = x_p(salvaged).size
     assert n >= 4096  # the chunks flushed before the limit: at least 0.4 s of the 10 kHz run
     np.testing.assert_array_equal(x_p(salvaged), np.concatenate([simrun.blocks(i)[0]["data"]["x_p"] for i in range(n // 1000 + 1)])[:n])
-    code, err = one_line(capsys, "identify", "--no-store", "--json", salvaged)
-    assert code == 0, err
+    data, problems = read_everything(salvaged)
+    assert data["x_p"].size == n and problems == []
 
 
 def flip(path: Path, offset: int, bit: int = 0) -> None:

@@ -103,12 +103,7 @@ def calibration(setup: Setup, base_dir: Path | None = None) -> PhiltecCalibratio
 
 def thermistor(setup: Setup) -> thermistors.Sensor:
     """The hot end's temperature sensor model."""
-    th = setup.tec.thermistor
-    if th.model == "beta":
-        return thermistors.BetaThermistor(r0_ohm=th.r0_ohm, t0_c=th.t0_c, beta_k=th.beta_k)
-    if th.model == "rtd":
-        return thermistors.PlatinumRTD(r0_ohm=th.r0_ohm, a=th.a, b=th.b, c=th.c)
-    return thermistors.SteinhartHart(th.a, th.b, th.c)
+    return setup.tec.thermistor.sensor()
 
 
 def _resolve(path: str, base_dir: Path | None) -> Path:

@@ -31,7 +31,7 @@ from typing import Callable, Self, Sequence
 from drivers.tec.controller import TECState
 
 from ..runs.writer import RunWriter
-from ..setupfile import Setup
+from ..setupfile import Setup, check_simulation
 from .loop import BLOCK_S, UNPACED_BLOCK_S, Acquisition, Background, Progress, RunFailed, utc_now
 from .rig import build_rig
 from .safety import SignalGuard, heater_off, shutdown_path
@@ -101,6 +101,8 @@ class Session:
         ``rig_setup`` is the setup the rig is built from when it differs from the one recorded
         (a resolved seed); any failure on the way switches the heater off and ends the file.
         """
+        if setup.sensor.backend == "sim":  # the simulated engine must not run away or stall the run
+            check_simulation(rig_setup or setup, setup_text, setup_path)
         guard, owned = SignalGuard.take()
         rig = writer = core = None
         try:

@@ -21,6 +21,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ..model import engine
+from ..setupfile import MAX_STEPS_PER_SIMULATED_S
 
 
 @dataclass(frozen=True)
@@ -70,6 +71,14 @@ class EngineSource:
         out, self.released = self.released, []
         return out
 
+    def _step_budget(self, start: float, stop: float) -> int:
+        """Integration steps allowed for ``[start, stop]``: twice what a setup may need
+        (``setupfile.MAX_STEPS_PER_SIMULATED_S``, checked before a run), ten times more while a
+        finger holds the piston (its spring is 100 times stiffer: 10 times the frequency). A
+        setup that needs more ends the run with ``IntegrationError`` instead of a hang."""
+        holding = any(p.release_s - p.hold_s < stop and p.release_s > start for p in self.plucks)
+        return int(1000 + 2 * MAX_STEPS_PER_SIMULATED_S * (stop - start) * (10 if holding else 1))
+
     def _force(self, t: float, y) -> float:
         return sum(p(t, y) for p in self.plucks)
 
@@ -83,7 +92,7 @@ class EngineSource:
         for stop in sorted({*releases, float(t[-1])}):  # a release on the block's last sample is one stop, not two
             inside = (t >= start) & (t <= stop) if start == self.t else (t > start) & (t <= stop)
             grid = np.unique(np.concatenate(([start], t[inside], [stop])))
-            y = engine.simulate(params, grid, self.state, force=self._force)
+            y = engine.simulate(params, grid, self.state, force=self._force, max_steps=self._step_budget(start, stop))
             out[:, inside] = y[:, np.searchsorted(grid, t[inside])]
             self.state, start = y[:, -1].copy(), stop
             if stop in releases:

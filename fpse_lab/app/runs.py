@@ -198,7 +198,8 @@ def open_run(path: str | os.PathLike) -> Run:
             hot_end = HotEnd(tec.times(0, n), tec.fields[TEC_FIELD].read(0, n), f"/{TEC_STREAM}/{TEC_FIELD}")
         fmt = "fpse-lab run file" + (" (recovered copy of a killed run)" if reader.recovered_copy else "")
         return Run(path, format=fmt, channels=reader.channels, events=reader.events, status=reader.status,
-                   attrs=reader.attrs, reader=reader, hot_end=hot_end, notes=_probe_notes(reader.attrs))
+                   attrs=reader.attrs, reader=reader, hot_end=hot_end,
+                   notes=[*reader.problems, *_probe_notes(reader.attrs)])
     except BaseException:
         reader.close()
         raise

@@ -108,7 +108,8 @@ def test_a_failed_build_is_made_safe_and_closed(monkeypatch):
     with pytest.raises(ConfigError, match="cannot drive it safely: the Thorlabs TED4015"):
         build_rig(parse_setup(text, "x"), pace=False)
     assert emulators[0].output_enabled is False  # it was on (settled) and was switched off
-    text = CONFIG2.replace("standoff_m: 0.006", "standoff_m: 0.002")  # at the optical peak
+    text = CONFIG2.replace("standoff_m: 0.006", "standoff_m: 0.00201")  # inside the far side, at the optical peak
+    text = text.replace("amplitude_m: 0.002}", "amplitude_m: -0.002}")  # plucked away from the probe: on the chart
     with pytest.raises(DriverError, match="too close to the optical peak"):
         build_rig(parse_setup(text, "x"), pace=False)
     assert emulators[1].output_enabled is False

@@ -106,7 +106,7 @@ def measured_onset(t, zeta, se, self_oscillating_c=(), level: float = LEVEL) -> 
         if bounded and trend.slope < 0:
             t0 = float(-trend.intercept / trend.slope)
             top = max(float(t.max()), lc[0] if lc else -math.inf)
-            reached = bool(t0 <= top or lc)
+            reached = bool(t0 <= top)  # within the temperatures measured (or where a limit cycle was seen)
             if reached:
                 text = f"zeta(T) reaches zero at {t0:.1f} °C ({pct} interval {low:.1f} to {high:.1f} °C)"
             else:

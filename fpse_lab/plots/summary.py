@@ -35,6 +35,7 @@ def summary_figure(s):
     _panel(ax_f, s, "fn_hz", "fn_stderr_hz", "natural frequency f_n [Hz]")
     ax_z.axhline(0.0, color="k", lw=0.8)
     _trend(ax_z, s)
+    ax_z.set_xlim(*_shown_range(s))
     _onsets(ax_z, s)
     _onsets(ax_f, s, labels=False)
     ax_f.set_xlabel("hot-end temperature [°C]")
@@ -61,15 +62,28 @@ def _panel(ax, s, key, se_key, label):
     ax.grid(alpha=0.3)
 
 
+def _shown_range(s) -> tuple[float, float]:
+    """The temperatures that matter: the measured steps, the measured onset and its interval when
+    they lie near the data (an extrapolation far beyond them is annotated at the edge instead),
+    and the model's onset when it is comparably near."""
+    temps = [st["hot_end_c"] for st in s.steps if st["hot_end_c"] is not None] or [0.0, 100.0]
+    lo, hi = min(temps), max(temps)
+    near = max(hi - lo, 50.0)  # how far beyond the data an extrapolation is still shown
+    o = s.onset or {}
+    extra = [v for v in (o.get("hot_end_c"), *(o.get("ci_c") or ())) if v is not None and lo - near <= v <= hi + near]
+    if s.model_onset_c is not None and lo - near <= s.model_onset_c <= hi + near:
+        extra.append(s.model_onset_c)
+    lo, hi = min([lo, *extra]), max([hi, *extra])
+    pad = 0.08 * max(hi - lo, 20.0)
+    return lo - pad, hi + pad
+
+
 def _trend(ax, s):
     tr = (s.onset or {}).get("trend")
     temps = [st["hot_end_c"] for st in s.steps if st["hot_end_c"] is not None]
     if not tr or not temps:
         return
-    lo = min(temps + [v for v in (s.onset.get("ci_c") or []) if v is not None] + [s.onset.get("hot_end_c") or min(temps)])
-    hi = max(temps + [v for v in (s.onset.get("ci_c") or []) if v is not None] + [s.onset.get("hot_end_c") or max(temps)])
-    pad = 0.05 * (hi - lo or 10.0)
-    t = np.linspace(lo - pad, hi + pad, 200)
+    t = np.linspace(*_shown_range(s), 200)
     a, b = tr["intercept"], tr["slope_per_c"]
     (vaa, vab), (_, vbb) = tr["cov"]
     y = a + b * t
@@ -81,9 +95,18 @@ def _trend(ax, s):
 def _onsets(ax, s, labels=True):
     o = s.onset or {}
     low, high = (o.get("ci_c") or [None, None])
-    if o.get("hot_end_c") is not None:
-        ax.axvline(o["hot_end_c"], color="C3", lw=1.2, ls="--",
-                   label=f"measured onset {o['hot_end_c']:.1f} °C" + ("" if o.get("reached") else " (extrapolated)")
+    x0, x1 = ax.get_xlim()
+    t0 = o.get("hot_end_c")
+    if t0 is not None and not x0 <= t0 <= x1:  # an extrapolation far beyond the data: said at the edge
+        if labels:
+            ax.annotate(f"trend reaches zero at {t0:.0f} °C\n(extrapolated, off the plot)", xy=(1.0, 0.5),
+                        xycoords="axes fraction", xytext=(-8, 0), textcoords="offset points", ha="right",
+                        va="center", fontsize=8, color="C3",
+                        arrowprops={"arrowstyle": "->", "color": "C3"} if t0 > x1 else None)
+        low = high = None
+    elif t0 is not None:
+        ax.axvline(t0, color="C3", lw=1.2, ls="--",
+                   label=f"measured onset {t0:.1f} °C" + ("" if o.get("reached") else " (extrapolated)")
                    if labels else None)
     if low is not None and high is not None:
         ax.axvspan(low, high, color="C3", alpha=0.1, label="its 95 % interval" if labels else None)
@@ -91,6 +114,6 @@ def _onsets(ax, s, labels=True):
         ax.axvline(low, color="C3", lw=0.8, ls=":", label=f"onset above {low:.1f} °C" if labels else None)
         ax.annotate("", xy=(low + 0.04 * (ax.get_xlim()[1] - ax.get_xlim()[0]), 0.9), xytext=(low, 0.9),
                     xycoords=("data", "axes fraction"), arrowprops={"arrowstyle": "->", "color": "C3"})
-    if s.model_onset_c is not None:
+    if s.model_onset_c is not None and x0 <= s.model_onset_c <= x1:
         ax.axvline(s.model_onset_c, color="C2", lw=1.2, ls="--",
                    label=f"model onset {s.model_onset_c:.1f} °C" if labels else None)

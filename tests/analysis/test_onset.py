@@ -62,3 +62,11 @@ def test_a_limit_cycle_bounds_the_onset_from_above():
 def test_fieller_is_unbounded_without_a_significant_slope():
     tr = linear_trend(T, np.full(T.size, 0.1), np.full(T.size, 0.5))
     assert fieller_interval(tr) == (None, None, False)
+
+
+def test_a_crossing_far_beyond_the_data_is_not_reached_whatever_else_was_seen():
+    t = np.array([100.0, 150.0, 200.0, 250.0, 300.0])
+    zeta = 0.224 - 6.4e-5 * t  # a shallow trend: zero near 3500 C, ten times the data's reach
+    se = np.full(t.size, 2e-4)
+    o = measured_onset(t, zeta, se, self_oscillating_c=[186.0])  # a "limit cycle" seen among decays
+    assert not o.reached and o.hot_end_c == pytest.approx(3500, rel=0.02) and "an extrapolation" in o.statement

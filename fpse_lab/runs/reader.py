@@ -31,7 +31,8 @@ import numpy as np
 from fpse_lab.errors import UserError
 from fpse_lab.runs.h5channel import H5_ERRORS, H5Channel, damaged, python_value as _python, read_samples, stored_length
 from fpse_lab.runs.recover import (
-    FLAG_SWMR_WRITE, FLAG_WRITE, global_heap_damage, open_readonly, read_superblock, recover_run, writer_alive,
+    FLAG_SWMR_WRITE, FLAG_WRITE, global_heap_damage, open_readonly, recover_run, superblock_of_run,
+    writer_alive,
 )
 from fpse_lab.runs.writer import LIBVER, STOP_STATUSES, TEXT, field_names, stream_groups, to_json
 
@@ -300,14 +301,7 @@ def open_run(path: str | os.PathLike) -> Run:
         damaged; the message names the file and says what to do.
     """
     path = Path(path)
-    if not path.is_file():
-        raise UserError(f"{path}: no such run file")
-    try:
-        sb = read_superblock(path)
-    except OSError as e:
-        raise UserError(f"{path}: cannot read run file ({e.strerror or e})") from None
-    if sb is None:
-        raise UserError(f"{path}: not an fpse-lab run file (no HDF5 1.10 superblock)")
+    sb = superblock_of_run(path, "not an fpse-lab run file (no HDF5 1.10 superblock)")
     heaps = global_heap_damage(path, sb)
     if heaps:  # HDF5 would loop forever reading it
         raise UserError(f"{path}: damaged run file: the global heap at byte {heaps[0].collection} (attributes, /setup) "

@@ -123,6 +123,20 @@ def read_superblock(path: str | os.PathLike) -> Superblock | None:
     return None
 
 
+def superblock_of_run(path: Path, what: str) -> Superblock:
+    """The superblock of the run file ``path``; UserError for a missing file, one that cannot be
+    read or one that is not an HDF5 1.10-format file (``what`` says what it is not)."""
+    if not path.is_file():
+        raise UserError(f"{path}: no such run file")
+    try:
+        sb = read_superblock(path)
+    except OSError as e:
+        raise UserError(f"{path}: cannot read run file ({e.strerror or e})") from None
+    if sb is None:
+        raise UserError(f"{path}: {what}")
+    return sb
+
+
 GCOL = b"GCOL"  # signature of a global heap collection (variable-length strings: attributes, /setup)
 _GCOL_MIN = 4096  # H5HG_MINSIZE: the smallest collection HDF5 writes
 
@@ -358,14 +372,7 @@ def recover_run(path: str | os.PathLike) -> RecoverReport:
         be recovered; or the salvaged copy cannot be written.
     """
     path = Path(path)
-    if not path.is_file():
-        raise UserError(f"{path}: no such run file")
-    try:
-        sb = read_superblock(path)
-    except OSError as e:
-        raise UserError(f"{path}: cannot read run file ({e.strerror or e})") from None
-    if sb is None:
-        raise UserError(f"{path}: not an HDF5 run file (no version 2/3 HDF5 superblock)")
+    sb = superblock_of_run(path, "not an HDF5 run file (no version 2/3 HDF5 superblock)")
     heaps = global_heap_damage(path, sb)
     if not heaps:
         _check_not_in_use(path, sb)  # reads the writer's attributes: only from a file HDF5 can walk

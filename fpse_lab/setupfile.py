@@ -579,20 +579,8 @@ class Setup(Strict):
 
     @model_validator(mode="after")
     def _profile_within_limits(self):
-        lim = self.tec.limits
-        for i, step in enumerate(self.profile):
-            if isinstance(step, RampStep) and not lim.min_c <= step.to_c <= lim.max_c:
-                raise _Invalid(f"profile step {i}: ramp to_c {step.to_c} is outside tec limits [{lim.min_c}, {lim.max_c}]",
-                               "profile", i, "to_c")
-            for t in step.temperatures_c if isinstance(step, SweepStep) else ():
-                if not lim.min_c <= t <= lim.max_c:
-                    raise _Invalid(f"profile step {i}: sweep temperature {t} is outside tec limits [{lim.min_c}, {lim.max_c}]",
-                                   "profile", i, "temperatures_c")
-            rise = self.tec.max_rise_c_per_min
-            if isinstance(step, (RampStep, SweepStep)) and rise is not None and step.rate_c_per_min > RAMP_RATE_MARGIN * rise:
-                raise _Invalid(f"rate_c_per_min {step.rate_c_per_min:g} is above {RAMP_RATE_MARGIN:g} x "
-                               f"tec.max_rise_c_per_min = {RAMP_RATE_MARGIN * rise:g} C/min (the controller's "
-                               f"overshoot would trip the runaway guard)", "profile", i, "rate_c_per_min")
+        for message, at in profile_problems(self, self.profile):
+            raise _Invalid(message, "profile", *at)
         return self
 
     @model_validator(mode="after")
@@ -771,6 +759,37 @@ def _locate(root, loc: tuple, at_key: bool = False) -> tuple[list[str], object]:
         key_node, node = found
         mark = (key_node if at_key and i == len(loc) - 1 else node).start_mark
     return keys, mark
+
+
+def profile_problems(setup: Setup, steps) -> list[tuple[str, tuple]]:
+    """What the setup's TEC cannot run among profile ``steps``: (message, (index, field)) each.
+
+    Every ramp target and sweep temperature must lie within ``tec.limits`` and at least
+    ``tec.setpoint_margin_c`` below ``max_c`` (the instrument's trip), and a ramp may run at
+    most ``RAMP_RATE_MARGIN`` of ``tec.max_rise_c_per_min`` (the run's runaway guard).
+    """
+    tec, problems = setup.tec, []
+    lo, hi = tec.limits.min_c, tec.limits.max_c - tec.setpoint_margin_c
+    for i, step in enumerate(steps):
+        targets = [("to_c", step.to_c)] if isinstance(step, RampStep) else \
+            [("temperatures_c", t) for t in step.temperatures_c] if isinstance(step, SweepStep) else []
+        for field, t in targets:
+            if not lo <= t <= hi:
+                problems.append((f"{t:g} C is outside [{lo:g}, {hi:g}] C (tec.limits, and setpoint_margin_c "
+                                 f"= {tec.setpoint_margin_c:g} C below the trip max_c)", (i, field)))
+                break
+        rise = tec.max_rise_c_per_min
+        if isinstance(step, (RampStep, SweepStep)) and rise is not None and step.rate_c_per_min > RAMP_RATE_MARGIN * rise:
+            problems.append((f"rate_c_per_min {step.rate_c_per_min:g} is above {RAMP_RATE_MARGIN:g} x "
+                             f"tec.max_rise_c_per_min = {RAMP_RATE_MARGIN * rise:g} C/min (the controller's "
+                             f"overshoot would trip the runaway guard)", (i, "rate_c_per_min")))
+    return problems
+
+
+def check_profile(setup: Setup, steps, option: str = "profile") -> None:
+    """``UserError`` naming ``option`` for the first of ``profile_problems``; nothing sent anywhere."""
+    for message, _ in profile_problems(setup, steps):
+        raise UserError(f"{option}: {message}")
 
 
 def _where(loc) -> str:

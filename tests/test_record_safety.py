@@ -232,4 +232,4 @@ def test_sweep_command_records_one_run(tmp_path, capsys):
         assert [p["setpoint_c"] for p in points] == [316.0, 317.0]
         assert [e.kind for e in run.events].count("decay_end") == 2
     code, _, err = run_cli(capsys, "sweep", "--setup", CONFIG2, "--temperatures", "300:400:3", "--no-pace")
-    assert code == 2 and "outside the setup's tec.limits" in error_line(err)
+    assert code == 2 and "--temperatures: 350 C is outside [0, 345] C" in error_line(err)

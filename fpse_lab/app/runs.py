@@ -256,3 +256,13 @@ def _probe_notes(attrs: Mapping) -> list[str]:
     if railed:
         notes.append(f"{railed} probe sample(s) sat on the ADC's rails (the input was clipped)")
     return notes
+
+
+def recover(path: str | os.PathLike):
+    """Finish a killed run in place, or salvage a damaged one beside it (``fpse-lab recover``).
+
+    See ``fpse_lab.runs.recover.recover_run``: returns its ``RecoverReport`` (``str()`` is what
+    the command prints); UserError for a file that is not a run or cannot be recovered.
+    """
+    from ..runs.recover import recover_run
+    return recover_run(path)

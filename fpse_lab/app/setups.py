@@ -9,7 +9,9 @@ import yaml
 
 from .. import setupfile
 from ..errors import UserError
-from ..setupfile import Setup
+from ..setupfile import (  # noqa: F401  (what the command line takes from setups: the sweep's grammar and defaults)
+    SWEEP_RATE_C_PER_MIN, SWEEP_SETTLE_FOR_S, SWEEP_SETTLE_WITHIN_C, SWEEP_TIMEOUT_S, Setup, parse_temperatures,
+)
 
 
 def load_setup(path: str | os.PathLike) -> Setup:
@@ -62,3 +64,7 @@ def setup_text(setup: Setup) -> tuple[str, str]:
     dumped = yaml.safe_dump(setup.model_dump(mode="json"), sort_keys=False, allow_unicode=True)
     return f"# written by fpse-lab {note}\n{dumped}", source or "<python>"
 
+
+def setup_schema() -> dict:
+    """The JSON schema of setup files (``fpse-lab schema``): every key with its description and unit."""
+    return Setup.model_json_schema()

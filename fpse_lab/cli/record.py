@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import math
-import signal
 import sys
+from dataclasses import replace
 from pathlib import Path
 
-from ..errors import UserError
 from .common import EXIT_ABORTED, EXIT_FAILED, positive
 
 
@@ -24,7 +22,7 @@ def add_parser(sub) -> None:
     p.add_argument("--duration", required=True, type=positive)
     p.add_argument("--output", required=True, type=Path)
     p.add_argument("--seed", type=seed, help="noise seed (default: the setup's sim.seed)")
-    p.set_defaults(func=cmd_simulate)
+    p.set_defaults(func=cmd_simulate, no_pace=True)
 
 
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
@@ -46,28 +44,28 @@ def seed(text: str) -> int:
     return value
 
 
-def run_duration(setup, duration: float | None) -> float | None:
-    """The duration a record will run (None: until its profile ends), checked before anything starts."""
-    if duration is None and not setup.profile:
-        duration = setup.duration_s
-    if duration is None:
-        return None
-    if not math.isfinite(duration * setup.sensor.sample_rate_hz):
-        raise UserError(f"duration {duration!r} s is not finite (or too long to count its samples); give a number of seconds")
-    if round(duration * setup.sensor.sample_rate_hz) < 1:
-        raise UserError(f"duration {duration!r} s would record no sample at {setup.sensor.sample_rate_hz:g} Hz")
-    return duration
+def options(args):
+    """The ``RunOptions`` of a recording command's arguments (progress is added by ``run``)."""
+    from ..app.recording import RunOptions
+
+    def started(lab) -> None:
+        print(f"recording to {lab.path}", file=sys.stderr, flush=True)
+
+    return RunOptions(output=args.output, pace=not args.no_pace, seed=args.seed, ask_pluck=_ask_pluck, started=started)
 
 
-def open_lab(args, setup, scheduled_plucks: bool = False):
-    """The ``Lab`` of a recording command, its path announced on stderr as soon as the file exists;
-    ``scheduled_plucks``: the simulated finger plucks at the setup's ``sim.plucks`` (plain recordings)."""
-    from ..app.lab import Lab
+def run(args, start, what: str = "run") -> int:
+    """``start(options)`` (an ``app.recording`` function) with progress on stderr; print the outcome."""
+    from ..app.recording import InterruptedWhileStarting
+    from .progress import progress_reporter
 
-    lab = Lab.open(setup, output=args.output, pace=not args.no_pace, seed=args.seed, progress=args.progress,
-                   ask_pluck=_ask_pluck, scheduled_plucks=scheduled_plucks)
-    print(f"recording to {lab.path}", file=sys.stderr, flush=True)
-    return lab
+    with progress_reporter(sys.stderr) as progress:
+        try:
+            outcome = start(replace(options(args), progress=progress))
+        except InterruptedWhileStarting:
+            print(f"error: {what} interrupted while starting; the heater was switched off", file=sys.stderr)
+            return EXIT_ABORTED
+    return report(outcome, what)
 
 
 def report(outcome, what: str = "run") -> int:
@@ -87,49 +85,12 @@ def report(outcome, what: str = "run") -> int:
     return 0
 
 
-def run(args, setup, body, what: str = "run", scheduled_plucks: bool = False) -> int:
-    """Open a Lab, run ``body(lab)`` in it, report how it ended (the run records every failure itself).
-
-    SIGTERM is a Ctrl-C here: the first of either interrupts the run, every later one is
-    acknowledged and ignored until the command has printed its report.
-    """
-    from ..acquire.progress import progress_reporter
-    from ..acquire.safety import SignalGuard
-
-    guard = SignalGuard()  # the run uses it: one burst of Ctrl-C / SIGTERM interrupts once, for the whole command
-    guard.install()
-    try:
-        with progress_reporter(sys.stderr) as progress:
-            args.progress = progress
-            try:
-                lab = open_lab(args, setup, scheduled_plucks)
-            except KeyboardInterrupt:
-                print(f"error: {what} interrupted while starting; the heater was switched off", file=sys.stderr)
-                return EXIT_ABORTED
-            try:
-                with lab:
-                    body(lab)
-            except (Exception, KeyboardInterrupt):
-                pass  # recorded: the run ended 'failed' or 'aborted' with its reason
-        return report(lab.outcome, what)
-    finally:
-        guard.stopping = True
-        guard.restore()
-        if guard.signal is not None:
-            # Interrupted by a signal, the process is about to exit 130: the rest of a burst must not kill it
-            # with the default action while Python shuts down (which resets Python-level handlers, not SIG_IGN).
-            for sig in guard.SIGNALS:
-                signal.signal(sig, signal.SIG_IGN)
-
-
 def cmd_record(args) -> int:
-    from ..acquire.session import run_setup
+    from ..app.recording import record
     from ..app.setups import load_setup
 
     setup = load_setup(args.setup)
-    duration = run_duration(setup, args.duration)
-    return run(args, setup, lambda lab: run_setup(lab, setup, args.duration if setup.profile else duration),
-               scheduled_plucks=not setup.profile)
+    return run(args, lambda opts: record(setup, args.duration, opts))
 
 
 def _ask_pluck() -> None:
@@ -137,10 +98,8 @@ def _ask_pluck() -> None:
 
 
 def cmd_simulate(args) -> int:
-    from ..acquire.session import run_setup, simulated
+    from ..app.recording import simulate
     from ..app.setups import load_setup
 
-    setup = simulated(load_setup(args.setup))
-    duration = run_duration(setup, args.duration)
-    args.no_pace = True
-    return run(args, setup, lambda lab: run_setup(lab, setup, duration), "simulation", scheduled_plucks=not setup.profile)
+    setup = load_setup(args.setup)
+    return run(args, lambda opts: simulate(setup, args.duration, opts), "simulation")

@@ -12,6 +12,6 @@ def add_parser(sub) -> None:
 
 
 def cmd_recover(args) -> int:
-    from ..runs.recover import recover_run
-    print(recover_run(args.run))
+    from ..app.runs import recover
+    print(recover(args.run))
     return 0

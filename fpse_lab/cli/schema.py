@@ -11,6 +11,6 @@ def add_parser(sub) -> None:
 
 
 def cmd_schema(args) -> int:
-    from ..setupfile import Setup
-    print_json(Setup.model_json_schema())
+    from ..app.setups import setup_schema
+    print_json(setup_schema())
     return 0

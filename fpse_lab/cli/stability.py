@@ -20,10 +20,10 @@ def add_parser(sub) -> None:
 
 def cmd_stability(args) -> int:
     from ..app.stability import Sweep, stability
-    from ..setupfile import load_setup
+    from ..app.setups import load_setup
 
     sweeps = [Sweep.parse(text, source="--sweep") for text in args.sweep]
-    setup, _ = load_setup(args.setup)
+    setup = load_setup(args.setup)
     result = stability(setup, sweeps=sweeps, plot=args.plot)
     if args.json:
         print_json(result.to_dict())

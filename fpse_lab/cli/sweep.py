@@ -11,7 +11,7 @@ from .record import add_run_arguments, run
 
 def temperatures(text: str) -> list[float]:
     """An argparse type: ``START:STOP:COUNT`` or ``T1,T2,...`` (C)."""
-    from ..setupfile import parse_temperatures
+    from ..app.setups import parse_temperatures
 
     try:
         return parse_temperatures(text)
@@ -30,7 +30,7 @@ def whole(text: str) -> int:
 
 
 def add_parser(sub) -> None:
-    from ..setupfile import SWEEP_RATE_C_PER_MIN, SWEEP_SETTLE_FOR_S, SWEEP_SETTLE_WITHIN_C, SWEEP_TIMEOUT_S
+    from ..app.setups import SWEEP_RATE_C_PER_MIN, SWEEP_SETTLE_FOR_S, SWEEP_SETTLE_WITHIN_C, SWEEP_TIMEOUT_S
 
     p = sub.add_parser("sweep", help="temperature sweep: at each hot-end temperature ramp, soak, pluck and record decays",
                        description="For each temperature: ramp to it, soak until the hot end is stable, then pluck "
@@ -52,17 +52,10 @@ def add_parser(sub) -> None:
 
 
 def cmd_sweep(args) -> int:
+    from ..app.recording import sweep
     from ..app.setups import load_setup
-    from ..errors import UserError
 
     setup = load_setup(args.setup)
-    lim = setup.tec.limits
-    for t in args.temperatures:
-        if not lim.min_c <= t <= lim.max_c:
-            raise UserError(f"--temperatures: {t:g} C is outside the setup's tec.limits [{lim.min_c:g}, {lim.max_c:g}] C")
-
-    def body(lab):
-        lab.sweep(args.temperatures, plucks=args.plucks, settle_within_c=args.settle_within, settle_for_s=args.settle_for,
-                  rate_c_per_min=args.rate, timeout_s=args.timeout)
-
-    return run(args, setup, body, "sweep")
+    return run(args, lambda opts: sweep(setup, args.temperatures, opts, plucks=args.plucks,
+                                        settle_within_c=args.settle_within, settle_for_s=args.settle_for,
+                                        rate_c_per_min=args.rate, timeout_s=args.timeout), "sweep")

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import contextlib
 import time
-from typing import IO, Callable, Iterator
+from typing import IO, TYPE_CHECKING, Callable, Iterator
 
-from .loop import Progress
+if TYPE_CHECKING:
+    from ..acquire.loop import Progress
 
 
 def clock(seconds: float) -> str:

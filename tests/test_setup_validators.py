@@ -149,6 +149,16 @@ def test_text_that_is_no_setup_says_where_and_what():
     message = refused("name: x\nengine:\n  mass: 1\n    bad: 2\n", "not valid YAML")
     assert re.search(r"line 4, column 8|:4:8:", message) and "mapping values are not allowed here" in message
     assert refused("- a\n- b\n", "a setup must be a mapping of keys, got list")
+    with pytest.raises(UserError) as info:  # an error the YAML reader raises without a position
+        parse_setup("name: bell\x07\n", "s.yaml")
+    control = str(info.value)
+    assert control.startswith("s.yaml: not valid YAML: unacceptable character #x0007") and "None" not in control
+
+
+@pytest.mark.xfail(strict=True, reason="the YAML reader's error text spans two lines (main); on the robust branch "
+                                       "its ReaderError escapes as a traceback; reported, issue 11")
+def test_a_control_character_in_a_setup_is_a_one_line_error():
+    refused("name: bell\x07\n", "not valid YAML")
 
 
 def test_load_setup_reads_the_file_verbatim_and_says_what_is_wrong_with_it(tmp_path):

@@ -24,6 +24,7 @@ import filecmp
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -106,6 +107,12 @@ NAMED = [
 ]
 
 
+def default_ctrl_c() -> None:
+    """In the child: Ctrl-C as Python sets it up (a background job starts with SIGINT ignored,
+    and the writer's tests of held signals need it)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def settings() -> tuple[list[str], dict[str, list[str]]]:
     tool = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]
     modules = tool["mutmut"]["only_mutate"]
@@ -149,7 +156,7 @@ def run_module(module: str, tests: list[str], max_children: int, fresh: bool) ->
     start = time.monotonic()
     with open(log, "w") as out:
         code = subprocess.call([sys.executable, "-c", RUN_ONE, module, str(folder), str(max_children), *tests],
-                               cwd=ROOT, stdout=out, stderr=subprocess.STDOUT)
+                               cwd=ROOT, stdout=out, stderr=subprocess.STDOUT, preexec_fn=default_ctrl_c)
     elapsed = time.monotonic() - start
     if code != 0:
         sys.exit(f"error: mutmut run for {module} ended with exit code {code}; see {log}")
@@ -197,18 +204,26 @@ def run_named(modules: list[str], tests: dict[str, list[str]]) -> list[tuple[str
         shutil.copy2(ROOT / "pyproject.toml", copy / "pyproject.toml")
         env = {**os.environ, "PYTHONPATH": str(copy)}
         own = {module: [t for t in tests[module] if (ROOT / t).exists()] for module in modules}
+
+        def pytest(module: str) -> int:
+            return subprocess.call([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *own[module]],
+                                   cwd=copy, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                   timeout=600, preexec_fn=default_ctrl_c)
+
+        clean = {module: pytest(module) == 0 for module in modules if own.get(module)}
         for module, what, old, new in NAMED:
             if not own.get(module):
                 continue
             source = (ROOT / module).read_text()
+            if not clean[module]:
+                results.append((module, what, "n/a (its tests fail without a mutant)"))
+                continue
             if source.count(old) != 1:
                 results.append((module, what, "n/a (text not in the module)"))
                 continue
             (copy / module).write_text(source.replace(old, new))
             try:
-                code = subprocess.call([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-                                        *own[module]], cwd=copy, env=env,
-                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=600)
+                code = pytest(module)
                 verdict = {0: "SURVIVED", 1: "killed"}.get(code, f"error (pytest exit code {code})")
             except subprocess.TimeoutExpired:
                 verdict = "killed (timeout)"

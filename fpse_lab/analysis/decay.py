@@ -28,9 +28,8 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy.optimize import least_squares
-from scipy.signal import find_peaks
 
+from fpse_lab.analysis.dsp import peaks
 from fpse_lab.analysis.modal import ModeEstimate, NotIdentifiable
 
 
@@ -154,36 +153,39 @@ class Structure:
 
 class Terms:
     """The exp / cos / sin terms of a structured model at times ``t``, computed once and shared
-    by the basis, the model and the Jacobian."""
+    by the basis, the model and the Jacobian. ``baseline`` (the Legendre columns, which do not
+    depend on theta) may be passed in when the same times are evaluated many times."""
 
-    def __init__(self, t: np.ndarray, theta: np.ndarray, st: Structure, t_range: tuple[float, float] | None = None):
+    def __init__(self, t: np.ndarray, theta: np.ndarray, st: Structure, t_range: tuple[float, float] | None = None,
+                 baseline: np.ndarray | None = None):
         self.t, self.theta, self.st = t, np.asarray(theta, dtype=float), st
-        t0, t1 = t_range if t_range is not None else ((t[0], t[-1]) if t.size else (0.0, 1.0))
-        span = t1 - t0 if t1 > t0 else 1.0
-        self.u = 2 * (t - t0) / span - 1
+        self.t_range = t_range if t_range is not None else ((t[0], t[-1]) if t.size else (0.0, 1.0))
+        self._baseline = baseline
         k = st.n_modes
-        sig, om = self.theta[0:2 * k:2], self.theta[1:2 * k:2]
         with np.errstate(over="ignore", invalid="ignore"):  # trial steps may grow without bound
-            e = np.exp(-np.outer(t, sig))
-            wt = np.outer(t, om)
-            self.ec, self.es = e * np.cos(wt), e * np.sin(wt)
+            e = np.exp(np.outer(t, -self.theta[0:2 * k:2] + 1j * self.theta[1:2 * k:2]))
+        self.ec, self.es = e.real, e.imag
         if st.sustained:
             wl = t * self.theta[2 * k]
             self.lc, self.ls = np.cos(wl), np.sin(wl)
 
     def baseline_basis(self) -> np.ndarray:
-        return np.polynomial.legendre.legvander(self.u, self.st.baseline_order)
+        if self._baseline is None:
+            self._baseline = legendre_basis(self.t, self.st.baseline_order, self.t_range)
+        return self._baseline
 
-    def basis(self) -> np.ndarray:
-        """Phi, N x n_linear: baseline, then (e cos, e sin) per mode, then (cos, sin) of the limit cycle."""
+    def oscillating_basis(self) -> np.ndarray:
+        """The columns that depend on theta: (e cos, e sin) per mode, then (cos, sin) of the limit cycle."""
         st = self.st
-        out = np.empty((self.t.size, st.n_linear))
-        nb = st.baseline_order + 1
-        out[:, :nb] = self.baseline_basis()
-        out[:, nb:nb + 2 * st.n_modes:2], out[:, nb + 1:nb + 2 * st.n_modes:2] = self.ec, self.es
+        out = np.empty((self.t.size, 2 * st.n_modes + 2 * int(st.sustained)))
+        out[:, 0:2 * st.n_modes:2], out[:, 1:2 * st.n_modes:2] = self.ec, self.es
         if st.sustained:
             out[:, -2], out[:, -1] = self.lc, self.ls
         return out
+
+    def basis(self) -> np.ndarray:
+        """Phi, N x n_linear: baseline, then (e cos, e sin) per mode, then (cos, sin) of the limit cycle."""
+        return np.hstack([self.baseline_basis(), self.oscillating_basis()])
 
     def nonlinear_derivatives(self, beta: np.ndarray) -> np.ndarray:
         """d (Phi beta) / d theta, N x n_nonlinear."""
@@ -205,6 +207,20 @@ class Terms:
         return np.hstack([self.basis(), self.nonlinear_derivatives(beta)])
 
 
+def legendre_basis(t: np.ndarray, order: int, t_range: tuple[float, float]) -> np.ndarray:
+    """Legendre polynomials P_0..P_order of u = 2 (t - t_0) / (t_1 - t_0) - 1, N x (order + 1)."""
+    t0, t1 = t_range
+    span = t1 - t0 if t1 > t0 else 1.0
+    u = 2 * (np.asarray(t, dtype=float) - t0) / span - 1
+    out = np.empty((u.size, order + 1))
+    out[:, 0] = 1.0
+    if order >= 1:
+        out[:, 1] = u
+    for n in range(2, order + 1):  # Bonnet's recursion
+        out[:, n] = ((2 * n - 1) * u * out[:, n - 1] - (n - 1) * out[:, n - 2]) / n
+    return out
+
+
 @dataclass(frozen=True)
 class StructuredFit:
     """A fit of a ``Structure`` to a record: ``beta`` (linear), ``theta`` (nonlinear), the full
@@ -222,11 +238,18 @@ class StructuredFit:
     covariance_kind: str  # "gls" or "newey_west"
     whitened_ljung_box_p: float
     t_range: tuple[float, float] = (0.0, 1.0)  # first and last sample time: the baseline's u = -1, 1
+    whitened_residual: np.ndarray | None = None
+    whitened_jacobian: np.ndarray | None = None  # N x n_params, the order of ``cov``
 
     @property
     def bic(self) -> float:
         n = self.n_samples
         return n * math.log(max(self.whitened_rss / n, 1e-300)) + self.structure.n_params * math.log(n)
+
+    @property
+    def innovation_variance(self) -> float:
+        """Whitened residual variance per degree of freedom."""
+        return self.whitened_rss / max(self.n_samples - self.structure.n_params, 1)
 
     def mode(self, i: int) -> ModeEstimate:
         j = self.structure.n_linear + 2 * i
@@ -258,69 +281,102 @@ class StructuredFit:
         return float(self.theta[2 * st.n_modes]), math.sqrt(max(self.cov[j, j], 0.0))
 
 
+STEP_TOL = 1e-6  # stop when a step moves theta by less than 1e-3 of its standard error
+
+
 def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=None,
                   max_nfev: int = MAX_NFEV) -> StructuredFit:
     """Generalised least squares of structure ``st`` by variable projection (Golub & Pereyra,
-    SIAM J. Numer. Anal. 10(2), 1973; Kaufman's Jacobian): for given nonlinear ``theta`` the
-    linear coefficients are a linear least-squares solution, so only theta is iterated
-    (Levenberg-Marquardt), from ``theta0``. ``noise`` is a noise.NoiseModel (None: white): data
-    and model are prewhitened with it. The covariance is s_e^2 (J_w^T J_w)^-1 of the full
-    parameter vector (s_e^2 from the whitened residual), or the Newey-West sandwich when even
-    the whitened residual fails the Ljung-Box test. Raises NotIdentifiable without convergence."""
-    
+    SIAM J. Numer. Anal. 10(2), 1973; Kaufman's Jacobian, BIT 15, 1975): for given nonlinear
+    ``theta`` the linear coefficients are a linear least-squares solution, so only theta is
+    iterated, by Levenberg-Marquardt (Marquardt, J. SIAM 11(2), 1963; diagonal scaling) from
+    ``theta0``, until a step moves theta by less than a thousandth of its standard error.
+    ``noise`` is a noise.NoiseModel (None: white): data and model are prewhitened with it. The
+    covariance is s_e^2 (J_w^T J_w)^-1 of the full parameter vector (s_e^2 from the whitened
+    residual), or the Newey-West sandwich when even the whitened residual fails the Ljung-Box
+    test. Raises NotIdentifiable without convergence."""
     from fpse_lab.analysis.noise import autocovariance, ljung_box, newey_west, white, whiten
 
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
     noise = noise if noise is not None else white(1.0)
-    if t.size <= st.n_params:
-        raise NotIdentifiable(f"{t.size} samples for {st.n_params} parameters")
+    n = t.size
+    if n <= st.n_params:
+        raise NotIdentifiable(f"{n} samples for {st.n_params} parameters")
+    t_range = (float(t[0]), float(t[-1]))
     yw = whiten(y, noise)
-    cache: dict = {}
+    base = legendre_basis(t, st.baseline_order, t_range)
+    base_w = whiten(base, noise)
+    nfev = 0
 
-    def solve(theta):
-        key = theta.tobytes()
-        if key not in cache:
-            cache.clear()
-            terms = Terms(t, theta, st)
-            Pw = whiten(terms.basis(), noise)
-            if not np.all(np.isfinite(Pw)):
-                cache[key] = (terms, None, None, None)
-                return cache[key]
-            q, r = np.linalg.qr(Pw)
-            beta = np.linalg.lstsq(r, q.T @ yw, rcond=None)[0]
-            cache[key] = (terms, q, beta, yw - Pw @ beta)
-        return cache[key]
+    def evaluate(theta):
+        nonlocal nfev
+        nfev += 1
+        terms = Terms(t, theta, st, t_range, base)
+        Pw = np.hstack([base_w, whiten(terms.oscillating_basis(), noise)])
+        if not np.all(np.isfinite(Pw)):
+            return None
+        q, r = np.linalg.qr(Pw)
+        qty = q.T @ yw
+        ew = yw - q @ qty
+        return terms, q, r, qty, ew, float(ew @ ew)
 
-    def fun(theta):
-        res = solve(theta)[3]
-        return res if res is not None else np.full(t.size, 1e150)
-
-    def jac(theta):
-        terms, q, beta, _ = solve(theta)
-        if q is None:
-            return np.zeros((t.size, theta.size))
-        Dw = whiten(terms.nonlinear_derivatives(beta), noise)
-        out = -(Dw - q @ (q.T @ Dw))
-        return out if np.all(np.isfinite(out)) else np.zeros_like(out)
-
+    theta = np.asarray(theta0, dtype=float).copy()
+    cur = evaluate(theta)
+    if cur is None:
+        raise NotIdentifiable("least squares: the start is not finite")
+    lam = 1e-3
+    converged = False
     with np.errstate(all="ignore"):
-        sol = least_squares(fun, np.asarray(theta0, dtype=float), jac=jac, method="lm", x_scale="jac",
-                            max_nfev=max_nfev)
-    theta = sol.x.copy()
-    if not sol.success or not np.all(np.isfinite(theta)):
-        raise NotIdentifiable(f"least squares did not converge ({sol.message})")
+        while nfev < max_nfev:
+            terms, q, r, qty, ew, cost = cur
+            beta = _triangular_solve(r, qty)
+            Dw = whiten(terms.nonlinear_derivatives(beta), noise)
+            J = q @ (q.T @ Dw) - Dw  # d ew / d theta (Kaufman)
+            A = J.T @ J
+            g = J.T @ ew
+            scale = np.diag(A).copy()
+            scale[scale <= 0] = 1.0
+            s2 = cost / max(n - st.n_params, 1)
+            accepted = False
+            while nfev < max_nfev:
+                try:
+                    step = -np.linalg.solve(A + lam * np.diag(scale), g)
+                except np.linalg.LinAlgError:
+                    lam *= 10
+                    continue
+                new = evaluate(theta + step)
+                if new is not None and new[5] <= cost:
+                    accepted = True
+                    break
+                lam *= 10
+                if lam > 1e12:
+                    break
+            if not accepted:
+                # no step lowers the cost: at a minimum if the Gauss-Newton step is already tiny
+                converged = bool(np.all(np.isfinite(g))) and _small(A, g, s2)
+                break
+            theta = theta + step
+            cur = new
+            lam = max(lam / 10, 1e-12)
+            if float(step @ A @ step) <= STEP_TOL * s2 or cost - new[5] <= 1e-14 * cost:
+                converged = True
+                break
+    if not converged or not np.all(np.isfinite(theta)):
+        raise NotIdentifiable(f"least squares did not converge in {max_nfev} evaluations")
     k = st.n_modes
     theta[1:2 * k:2] = np.abs(theta[1:2 * k:2])  # omega -> -omega with b -> -b is the same signal
     if st.sustained:
         theta[2 * k] = abs(theta[2 * k])
-    terms, q, beta, ew = solve(theta)
-    if q is None or not np.all(np.isfinite(beta)):
+    cur = evaluate(theta)
+    if cur is None:
         raise NotIdentifiable("least squares gave no finite amplitudes")
-    J = terms.jacobian(beta)
-    Jw = whiten(J, noise)
-    dof = t.size - st.n_params
-    rss = float(ew @ ew)
+    terms, q, r, qty, ew, rss = cur
+    beta = _triangular_solve(r, qty)
+    if not np.all(np.isfinite(beta)):
+        raise NotIdentifiable("least squares gave no finite amplitudes")
+    Jw = np.hstack([q @ r, whiten(terms.nonlinear_derivatives(beta), noise)])
+    dof = n - st.n_params
     bread = inverse_normal(Jw)
     p_white = ljung_box(autocovariance(ew, 20), ew.size, st.n_params)
     if p_white < 1e-3:
@@ -328,8 +384,23 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
     else:
         cov, kind = rss / dof * bread, "gls"
     residual = y - terms.basis() @ beta
-    return StructuredFit(st, beta, theta, cov, noise, residual, rss, int(t.size), int(sol.nfev), kind, p_white,
-                         (float(t[0]), float(t[-1])))
+    return StructuredFit(st, beta, theta, cov, noise, residual, rss, int(n), int(nfev), kind, p_white,
+                         t_range, ew, Jw)
+
+
+def _triangular_solve(r: np.ndarray, b: np.ndarray) -> np.ndarray:
+    try:
+        return np.linalg.solve(r, b)
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(r, b, rcond=None)[0]
+
+
+def _small(A: np.ndarray, g: np.ndarray, s2: float) -> bool:
+    try:
+        step = np.linalg.lstsq(A, -g, rcond=None)[0]
+    except np.linalg.LinAlgError:
+        return False
+    return float(step @ A @ step) <= 100 * STEP_TOL * s2
 
 
 @dataclass(frozen=True)
@@ -499,8 +570,8 @@ def _gls(X: np.ndarray, y: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.nd
 def _alternating_extrema(x: np.ndarray, period: float) -> np.ndarray:
     """Indices of maxima and minima at least 0.7 period apart each, merged so they alternate."""
     distance = max(1, int(0.7 * period))
-    maxima, _ = find_peaks(x, distance=distance)
-    minima, _ = find_peaks(-x, distance=distance)
+    maxima = peaks(x, distance)
+    minima = peaks(-x, distance)
     idx = np.concatenate([maxima, minima])
     kind = np.concatenate([np.ones(maxima.size), -np.ones(minima.size)])
     order = np.argsort(idx)

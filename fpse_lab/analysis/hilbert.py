@@ -23,10 +23,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import butter, savgol_filter, sosfiltfilt
-
+from fpse_lab.analysis.dsp import analytic_signal, savgol, zero_phase_lowpass
 from fpse_lab.analysis.modal import ModeEstimate, NotIdentifiable
-from fpse_lab.analysis.spectrum import analytic_signal
 
 
 @dataclass(frozen=True)
@@ -54,7 +52,7 @@ def freevib(x: np.ndarray, sample_rate_hz: float, noise: float, fd_hint_hz: floa
     period = int(round(fs / fd_hint_hz))
     cutoff = 3.0 * fd_hint_hz
     if cutoff < 0.45 * fs and x.size > 4 * period:
-        x = sosfiltfilt(butter(4, cutoff, fs=fs, output="sos"), x)
+        x = zero_phase_lowpass(x, cutoff, fs, order=4, pad=period)
         band = 2 * cutoff / fs
     else:
         band = 1.0
@@ -65,11 +63,11 @@ def freevib(x: np.ndarray, sample_rate_hz: float, noise: float, fd_hint_hz: floa
     ln_a = np.log(np.abs(z))
     phi = np.unwrap(np.angle(z))
     d = 1.0 / fs
-    da = savgol_filter(ln_a, window, 3, deriv=1, delta=d)
-    dda = savgol_filter(ln_a, window, 3, deriv=2, delta=d)
-    w = savgol_filter(phi, window, 3, deriv=1, delta=d)
-    dw = savgol_filter(phi, window, 3, deriv=2, delta=d)
-    amp = np.exp(savgol_filter(ln_a, window, 3))
+    da = savgol(ln_a, window, 3, deriv=1, delta=d)
+    dda = savgol(ln_a, window, 3, deriv=2, delta=d)
+    w = savgol(phi, window, 3, deriv=1, delta=d)
+    dw = savgol(phi, window, 3, deriv=2, delta=d)
+    amp = np.exp(savgol(ln_a, window, 3))
     band_noise = noise * math.sqrt(band)
     usable = np.zeros(x.size, dtype=bool)
     usable[2 * period:-2 * period] = True

@@ -35,13 +35,13 @@ import warnings
 from typing import Iterable, Mapping
 
 import numpy as np
-from scipy.special import gammaincc
 
 from fpse_lab import __version__
 from fpse_lab.analysis.channel import Channel
+from fpse_lab.analysis.dsp import chi2_sf
 from fpse_lab.analysis.decay import Structure, fit_damped_sinusoids, fit_structure
 from fpse_lab.analysis.methods import (
-    METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, unaveraged,
+    METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, decay_model, unaveraged,
 )
 from fpse_lab.analysis.modal import NotIdentifiable
 from fpse_lab.analysis.modal import finite_or_none as _f
@@ -56,7 +56,9 @@ LENGTH_UNITS = {"m", "mm", "um", "µm", "μm", "in", "mil"}
 MAX_WINDOW_PERIODS = 50  # of a limit cycle or growth, read for its amplitude and frequency
 ENVELOPE_BAND_HZ = (0.3, 150.0)  # frequencies the segmentation looks for
 MIN_SAMPLES = 16
-RELEASE_PASSES = 2
+MAX_DECAY_TIME_CONSTANTS = 10  # of the envelope: how long a decay record is read at most ...
+MAX_DECAY_PERIODS = 60  # ... or this many periods, whichever is longer
+RELEASE_PASSES = 4
 
 
 class TooShort(NotIdentifiable):
@@ -96,6 +98,7 @@ def decay_dict(a: DecayAnalysis, t0_s: float) -> dict:
         "limit_cycle": _limit_cycle_dict(a) if fit and fit.structure.sustained else None,
         "peak_region_hz": [_f(v) for v in a.peak_region_hz],
         "models_tried": [{"model": c["structure"], "noise": c["noise"], "bic": _f(c["bic"])} for c in a.candidates],
+        "tests": [test.as_dict() for test in a.tests],
         "warnings": list(a.warnings),
     }
     return out
@@ -242,7 +245,7 @@ def _weighted_mean(pairs) -> tuple[float, float, float, float]:
     if dof == 0:
         return mean, float(se[0]), math.nan, 1.0
     se_mean = math.sqrt(1 / np.sum(w)) * max(1.0, math.sqrt(chi2 / dof))
-    return mean, se_mean, chi2 / dof, float(gammaincc(dof / 2, chi2 / 2))  # chi-square survival
+    return mean, se_mean, chi2 / dof, chi2_sf(chi2, dof)
 
 
 # --------------------------------------------------------------------------- channels
@@ -462,14 +465,20 @@ def _pluck_near(events: list, ch: Channel, lo: int, hi: int) -> int | None:
 
 
 def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: list, max_modes: int):
-    """Find the release of one decay segment, read the decay from there, split it at long NaN
-    holes and analyse every clean part of at least one period. Returns [(DecayAnalysis, t0_s,
-    release dict), ...] with t0_s the channel time of the analysed record's first sample."""
+    """Find the release of one decay segment, split the decay from there at long NaN holes and
+    analyse every clean part of at least one period. The segment is read once, in blocks of a
+    few raw samples (``_read_segment``), at most MAX_DECAY_TIME_CONSTANTS envelope time
+    constants or MAX_DECAY_PERIODS periods after its start, whichever is longer (a limit cycle
+    that follows needs no more to be measured). Returns [(DecayAnalysis, t0_s, release dict),
+    ...] with t0_s the channel time of the analysed record's first sample."""
     fs = float(ch.sample_rate_hz)
     period_raw = fs / seg.frequency_hz
     lead = int(min(seg.start, 1.5 * period_raw))
     start = seg.start - lead
-    y, q, f = _read_segment(ch, start, seg.stop, seg.frequency_hz, skip=lead)
+    tau = -1.0 / seg.rate_per_s if seg.rate_per_s < 0 else math.inf
+    longest = max(MAX_DECAY_TIME_CONSTANTS * tau if math.isfinite(tau) else 0.0, MAX_DECAY_PERIODS / seg.frequency_hz)
+    stop = int(min(seg.stop, seg.start + longest * fs))
+    y, q, f = _read_segment(ch, start, stop, seg.frequency_hz, skip=lead)
     period = fs / f / q  # samples of y
     noise = noise_raw / math.sqrt(q)  # white noise averaged over blocks of q
     good = ~np.isnan(y)
@@ -480,37 +489,25 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
     # after the release for sure: the end of the first swing, and not before the envelope's peak
     safe = int(min(y.size - 1, max(release_index(filled, lead / q, period, noise), lead / q) + period / 4))
     around = (event - start) / q if event is not None else None
-    if around is not None and -0.25 * period <= safe - around <= 0.6 * period:
+    release = model = None
+    if around is not None and safe - 2 * period <= around <= safe + period / 4:
         lo, hi = int(max(0, around - period / 4)), int(min(y.size, around + period / 4))
-        release = _refine_release(filled, lo, hi, hi, period, f, fs / q, seg)
+        release, model = _release(y, filled, good, lo, hi, period, f, fs / q, noise, max_modes)
         how = "pluck event, refined by the change point"
-    else:
-        lo = int(max(0, safe - 1.25 * period))
-        release = _refine_release(filled, lo, safe, safe, period, f, fs / q, seg)
+        if release >= hi - 1:  # the decay starts after the window: the event marks the grab
+            release = model = None
+    if release is None:
+        lo, hi = int(max(0, safe - 1.25 * period)), safe
+        release, model = _release(y, filled, good, lo, hi, period, f, fs / q, noise, max_modes)
         how = "change point of the signal" + (f" (the pluck event at {ch.t0_s + event / fs:.4g} s does not mark "
                                               f"the release: a grab?)" if event is not None else "")
-    raw_release, analysis = start + release * q, None
-    for _ in range(RELEASE_PASSES):  # the release again from the full model of the decay, if it moved
-        y = read_block_means(ch, raw_release, seg.stop, q)  # from the release: the first block starts there
-        good = ~np.isnan(y)
-        first = _runs(good)[0] if good.any() else (0, 0)
-        if first[0] != 0 or first[1] < period:
-            break
-        analysis = analyze_decay(y[:first[1]], fs / q, noise=noise, frequency_hz=f, max_modes=max_modes)
-        if analysis.fit is None:
-            break
-        moved = _release_from_model(filled, raw_release, start, q, fs, period, analysis)
-        if abs(moved - release) <= 1:
-            break
-        release, raw_release, analysis = moved, start + moved * q, None
+    raw_release = start + release * q
     parts = []
-    for a, b in _runs(good):
+    for a, b in _runs(good[release:]):
         if b - a < period:
             continue
-        if a == 0 and analysis is not None:
-            part = analysis
-        else:
-            part = analyze_decay(y[a:b], fs / q, noise=noise, frequency_hz=f, max_modes=max_modes)
+        part = analyze_decay(y[release + a:release + b], fs / q, noise=noise, frequency_hz=f, max_modes=max_modes,
+                             model=model if a == 0 else None)
         t0 = ch.t0_s + (raw_release + a * q + (q - 1) / 2) / fs + part.time_offset_s
         info = {"index": int(raw_release + a * q), "time_s": _f(ch.t0_s + (raw_release + a * q) / fs),
                 "from": how if a == 0 else "end of a NaN hole",
@@ -521,35 +518,46 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
     return parts
 
 
-def _release_from_model(y: np.ndarray, raw_release: int, start: int, q: int, fs: float, period: float,
-                        a: DecayAnalysis) -> int:
-    """The change point (``segment.release_changepoint``) of ``y`` (blocks of q raw samples from
-    raw index ``start``) within half a period of the release, with the decay's full model
-    extrapolated back; in blocks of ``y``."""
-    release = (raw_release - start) // q
-    lo, hi = int(max(0, release - period / 2)), int(min(y.size, release + period / 2))
-    k = int(round(fs / q / a.sample_rate_hz))  # blocks of y per block of the analysed record
-    t = ((np.arange(lo, hi) - release) - (k - 1) / 2) * q / fs
-    noise = float(np.std(a.fit.residual)) * math.sqrt(k)
-    return release_changepoint(y, lo, hi, unaveraged(a.fit, k, q / fs).predict(t), noise)
+def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: int, period: float, f_hz: float,
+             fs: float, noise: float, max_modes: int):
+    """The release in y[lo:hi] (blocks of a few raw samples at rate ``fs``), and the decay's model
+    from there (a ``methods.DecayModel``, or None to make it anew). The model (drift, limit
+    cycle, modes, noise) is fitted from ``hi`` on, after the release for sure, extrapolated back,
+    and the release is the change point between "not explained" and that model
+    (``segment.release_changepoint``); the model is fitted again from there (a warm start) and
+    the change point found again (from half a period before to a quarter after, inside the
+    first window) until it stays (RELEASE_PASSES at most)."""
+    def model_from(i, start=None):
+        clean = _runs(good[i:])
+        stop = i + clean[0][1] if clean and clean[0][0] == 0 else i
+        if stop - i < max(8, period):
+            return None
+        try:
+            dm = decay_model(y[i:stop], fs, noise=noise, frequency_hz=f_hz, max_modes=max_modes, start=start)
+        except NotIdentifiable:
+            return None
+        return dm if dm.fit is not None else None
 
-
-def _refine_release(y: np.ndarray, lo: int, hi: int, fit_from: int, period: float, f_hz: float, fs: float,
-                    seg: Segment) -> int:
-    """The release in y[lo:hi] (``segment.release_changepoint``), the free decay fitted on up to
-    eight periods from ``fit_from`` on (one mode plus offset) and extrapolated back."""
-    stop = int(min(y.size, fit_from + 8 * period))
-    if stop - fit_from < max(8, period) or hi - lo < 3:
-        return fit_from if hi <= lo else lo
-    t = (np.arange(fit_from, stop) - fit_from) / fs
-    sigma0 = max(-seg.rate_per_s, 0.01 * 2 * math.pi * f_hz)
-    try:
-        fit = fit_structure(t, y[fit_from:stop], [sigma0, 2 * math.pi * f_hz], Structure(0, 1, False))
-    except (NotIdentifiable, np.linalg.LinAlgError):
-        return hi
-    tw = (np.arange(lo, hi) - fit_from) / fs
-    noise = float(np.std(fit.residual))
-    return release_changepoint(y, lo, hi, fit.predict(tw), noise)
+    if hi - lo < 3:
+        return (hi if hi <= lo else lo), None
+    dm, at = model_from(hi), hi
+    if dm is None:
+        return hi, None
+    lo0, hi0 = lo, hi
+    release = at
+    for _ in range(RELEASE_PASSES):
+        k = dm.block
+        t = (np.arange(lo, hi) - at - (k - 1) / 2) / fs  # the model's t = 0 is the centre of its first block
+        resid = float(np.std(dm.fit.residual)) * math.sqrt(k)
+        release = release_changepoint(filled, lo, hi, unaveraged(dm.fit, k, 1 / fs).predict(t), resid)
+        if abs(release - at) <= 1:
+            break
+        new = model_from(release, dm.fit)
+        if new is None:
+            break
+        dm, at = new, release
+        lo, hi = int(max(lo0, release - period / 2)), int(min(hi0, release + period / 4))
+    return at, dm
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:

@@ -3,27 +3,51 @@
 ``analyze_decay(x, fs)`` takes a record that starts at the release. It block-averages it to
 about SAMPLES_PER_PERIOD samples per period (frequency and damping unchanged, segment.py), then:
 
-1. **start**: the matrix pencil's strongest mode inside the spectral peak region (spectrum.py);
-2. **model** (decay.Structure, fitted by decay.fit_structure): one damped mode plus offset;
-   then, each kept only if it lowers the Bayesian information criterion (BIC), a linear or
-   quadratic drift of the baseline, a sustained oscillation (a limit cycle the decay settles
-   into), and further damped modes (a displacer seen by the piston's probe), started from
-   what the fit leaves;
-3. **noise** (noise.py): an AR model of the residuals (order by AIC, kept only when the
-   Ljung-Box test says they are not white), then the model refitted on prewhitened data
-   (generalised least squares), twice; its standard errors are those of GLS (or Newey-West
-   when even the whitened residuals are not white);
-4. **cross-checks**: the matrix pencil (on the prewhitened record, with its Cramer-Rao bound
-   under the same noise model) and the spectral peak region; log decrement, Hilbert (FREEVIB,
-   only where it applies: six periods, light damping) and half-power are reported for
+1. **first fit**: one damped mode, an offset and a linear drift (decay.fit_structure), started
+   from the caller's estimate, the spectral peak with the energy's decay time, or the matrix
+   pencil;
+2. **model** (``_select_model``): in rounds, until nothing changes (usually one or two):
+
+   * the noise model (noise.py): an AR model of the fit's residual, with every candidate
+     component projected out first so that a limit cycle or a drift is not taken for coloured
+     noise (order by AIC, kept only when the Ljung-Box test says the residual is not white);
+   * one Gauss-Newton step under that noise model gives the whitened Jacobian J_w, the
+     residual orthogonal to it and the generalised least-squares covariance;
+   * every optional component in the model (the drift's top Legendre order, a sustained
+     oscillation, a further damped mode) is **kept** only if its Wald statistic exceeds the
+     threshold, and every candidate (the next drift order; a limit cycle at the residual's
+     spectral peak inside the decay's peak region; a damped mode at the residual's strongest
+     mode) is **added** only if its score (Lagrange-multiplier) statistic does: the residual's
+     projection on the candidate's columns made orthogonal to J_w, so that what the decay's
+     own amplitude, phase, damping and frequency can absorb does not count (a heavily damped
+     decay that is over in a few periods looks like a drift, a limit cycle or a second mode
+     there: only what the decay cannot explain is evidence for them). The threshold is the
+     chi-square quantile at TEST_ALPHA divided by the number of independent frequencies
+     searched (record length x width searched), so the false-alarm rate per test is
+     TEST_ALPHA whatever the sampling (block averaging changes neither statistic);
+   * a limit cycle is added before a further damped mode (it is the narrower hypothesis), at
+     most one component is added and one dropped per round, and the model is refitted from
+     the previous one (warm start) under the new noise model.
+
+   The limit cycle's amplitude and frequency are determined by the whole record (mostly the
+   part after the decay has died, which is long), the drift by the whole record, and the decay
+   by the joint fit: its covariance includes their correlation, so where the data cannot tell
+   them apart the decay's standard error is large, not its error;
+3. **covariance**: generalised least squares (or Newey-West when even the whitened residual
+   is not white, noise.py);
+4. **cross-checks**: the matrix pencil (on the prewhitened record when the noise is coloured;
+   its error the Cramer-Rao bound at its estimate under the fitted model) and the spectral
+   peak region; log decrement, Hilbert (FREEVIB, only where it applies: six periods, light
+   damping) and half-power on the record without the fitted nuisance components, reported for
    comparison but never chosen while least squares converged, since their errors do not
    include their biases.
 
-The choice: ``least_squares`` when it converged with a damping ratio and its damped frequency
-lies in the spectrum's peak region; when the pencil disagrees beyond 5 combined standard
-errors, a warning says so and the standard errors are widened to cover the disagreement.
-Otherwise the pencil, then Hilbert, log decrement, half-power, under the same two tests, with
-a warning that the chosen method's error does not include its bias.
+The choice: ``least_squares`` when it converged with a damping ratio, its damped frequency
+lies in the spectrum's peak region and the record holds a full cycle of it; when the pencil
+disagrees beyond DISAGREE_Z combined standard errors, a warning says so and the standard errors
+are widened to cover the disagreement. Otherwise the pencil, then Hilbert, log decrement,
+half-power, under the same tests, with a warning that the chosen method's error does not
+include its bias.
 """
 
 from __future__ import annotations
@@ -33,15 +57,17 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from fpse_lab.analysis.crb import cramer_rao_bound
 from fpse_lab.analysis.decay import (
-    LogDecrement, Structure, StructuredFit, fit_structure, log_decrement,
+    DampedSinusoid, LogDecrement, Structure, StructuredFit, fit_structure, legendre_basis, log_decrement,
 )
+from fpse_lab.analysis.dsp import chi2_isf, chi2_logsf, chi2_sf
 from fpse_lab.analysis.hilbert import Backbone, freevib
 from fpse_lab.analysis.modal import ModeEstimate, NotIdentifiable
 from fpse_lab.analysis.noise import NoiseModel, fit_ar, white, whiten
 from fpse_lab.analysis.segment import block_gain, block_means
 from fpse_lab.analysis.spectrum import (
-    HalfPower, Peak, Pencil, half_power, matrix_pencil, noise_std, spectral_peak,
+    HalfPower, Peak, Pencil, PencilMode, half_power, matrix_pencil, noise_std, spectral_peak,
 )
 
 METHODS = ("least_squares", "log_decrement", "hilbert", "half_power", "matrix_pencil")
@@ -49,6 +75,34 @@ HONEST = ("least_squares", "matrix_pencil")  # errors from the model and the noi
 SAMPLES_PER_PERIOD = 24  # after block averaging (the variance grows by < 0.3 %)
 MAX_BASELINE_ORDER = 2
 DISAGREE_Z = 5.0  # combined standard errors beyond which two honest methods disagree
+TEST_ALPHA = 1e-3  # false-alarm probability of each test that adds or keeps a component
+MAX_ROUNDS = 5
+
+
+@dataclass(frozen=True)
+class ComponentTest:
+    """One test of the model selection: whether ``component`` is added (``score``) or kept
+    (``wald``); chi-square ``statistic`` with ``dof`` degrees of freedom against ``threshold``
+    (TEST_ALPHA over ``searched`` independent frequencies)."""
+
+    component: str
+    kind: str
+    statistic: float
+    dof: int
+    searched: float
+    threshold: float
+    passed: bool
+    round: int
+
+    @property
+    def p_value(self) -> float:
+        return min(1.0, self.searched * chi2_sf(self.statistic, self.dof))
+
+    def as_dict(self) -> dict:
+        from fpse_lab.jsonio import finite_or_none as f
+        return {"component": self.component, "test": self.kind, "statistic": f(self.statistic), "dof": self.dof,
+                "frequencies_searched": f(self.searched), "threshold": f(self.threshold),
+                "p_value": f(self.p_value), "passed": self.passed, "round": self.round}
 
 
 @dataclass(frozen=True)
@@ -72,8 +126,9 @@ class DecayAnalysis:
     reason: str = ""
     chosen: ModeEstimate | None = None  # the chosen method's estimate, its errors widened if needed
     warnings: tuple[str, ...] = ()
-    candidates: tuple[dict, ...] = ()  # every model tried: structure, BIC
+    candidates: tuple[dict, ...] = ()  # every model fitted: structure, noise, BIC
     block: int = 1  # raw samples per sample of the analysed record
+    tests: tuple[ComponentTest, ...] = ()
 
     @property
     def raw_fit(self) -> StructuredFit | None:
@@ -89,7 +144,7 @@ class DecayAnalysis:
     @property
     def primary(self) -> int:
         """Index of the fit's main mode (see ``primary_mode``)."""
-        return primary_mode(self.fit, self.n_samples / self.sample_rate_hz)
+        return primary_mode(self.fit, self.n_samples / self.sample_rate_hz, self.peak_region_hz)
 
     def mode(self, method: str) -> ModeEstimate | None:
         if method == "least_squares":
@@ -105,16 +160,39 @@ class DecayAnalysis:
         raise KeyError(method)
 
 
-def analyze_decay(x: np.ndarray, sample_rate_hz: float, *, noise: float | None = None,
-                  frequency_hz: float | None = None, max_modes: int = 3,
-                  limit_cycle: bool = True) -> DecayAnalysis:
-    """All methods on one NaN-free free decay ``x`` that starts at the release, and the choice.
+@dataclass(frozen=True)
+class DecayModel:
+    """The model of one decay record (``decay_model``): the record block-averaged by ``block``
+    raw samples to ``sample_rate_hz``, its spectral peak and peak region, the fit (None if no
+    fit converged, with the reason), every model fitted and the tests of the selection."""
 
-    ``noise`` is a first guess of the white-noise std of ``x`` (it sets thresholds only; the
-    noise model comes from the residuals); ``frequency_hz`` a rough damped frequency (default:
-    the spectral peak). ``limit_cycle`` allows a sustained oscillation in the model.
-    Raises NotIdentifiable if not even a spectral peak can be found.
-    """
+    y: np.ndarray
+    sample_rate_hz: float
+    block: int
+    noise_guess: float  # white-noise std of y, the first guess
+    peak: Peak
+    peak_region_hz: tuple[float, float]
+    fit: StructuredFit | None
+    fitted: tuple[dict, ...] = ()
+    tests: tuple[ComponentTest, ...] = ()
+    error: str = ""
+
+    @property
+    def raw_fit(self) -> StructuredFit | None:
+        """The fit as the model of the input samples (t = 0 at the first block's centre)."""
+        if self.fit is None:
+            return None
+        return unaveraged(self.fit, self.block, 1 / (self.sample_rate_hz * self.block))
+
+
+def decay_model(x: np.ndarray, sample_rate_hz: float, *, noise: float | None = None,
+                frequency_hz: float | None = None, max_modes: int = 3, limit_cycle: bool = True,
+                start: tuple[float, float] | StructuredFit | None = None) -> DecayModel:
+    """The model of the NaN-free free decay ``x`` (see the module docstring, steps 1-3), on
+    ``x`` block-averaged to about SAMPLES_PER_PERIOD samples per period. ``start``: a first
+    estimate (sigma [1/s], omega_d [rad/s]) of the main mode, or a fit of another record of the
+    same decay (its structure and nonlinear parameters are the first model then).
+    Raises NotIdentifiable if not even a spectral peak can be found."""
     x = np.asarray(x, dtype=float)
     if noise is None or not math.isfinite(noise) or noise <= 0:
         noise = noise_std(x, 0.0, sample_rate_hz)
@@ -124,8 +202,31 @@ def analyze_decay(x: np.ndarray, sample_rate_hz: float, *, noise: float | None =
     y, fs, noise = block_means(x, k), sample_rate_hz / k, noise / math.sqrt(k)
     peak = spectral_peak(y, fs, noise)
     region = peak_region(y, fs, peak)
-    errors: dict[str, str] = {}
-    warns: list[str] = []
+    t = np.arange(y.size) / fs
+    try:
+        fit, fitted, tests = _select_model(t, y, fs, peak, region, noise, max_modes, limit_cycle, start)
+    except NotIdentifiable as exc:
+        return DecayModel(y, fs, k, noise, peak, region, None, error=str(exc))
+    return DecayModel(y, fs, k, noise, peak, region, fit, tuple(fitted), tuple(tests))
+
+
+def analyze_decay(x: np.ndarray, sample_rate_hz: float, *, noise: float | None = None,
+                  frequency_hz: float | None = None, max_modes: int = 3,
+                  limit_cycle: bool = True, start: tuple[float, float] | StructuredFit | None = None,
+                  model: DecayModel | None = None) -> DecayAnalysis:
+    """All methods on one NaN-free free decay ``x`` that starts at the release, and the choice.
+
+    ``noise`` is a first guess of the white-noise std of ``x`` (it sets thresholds only; the
+    noise model comes from the residuals); ``frequency_hz`` a rough damped frequency (default:
+    the spectral peak); ``start`` a first estimate of the model (see ``decay_model``), ``model``
+    the model of this very record if it was made already. ``limit_cycle`` allows a sustained
+    oscillation in the model. Raises NotIdentifiable if not even a spectral peak can be found.
+    """
+    dm = model if model is not None else decay_model(
+        x, sample_rate_hz, noise=noise, frequency_hz=frequency_hz, max_modes=max_modes, limit_cycle=limit_cycle,
+        start=start)
+    y, fs, fit, region, peak, k = dm.y, dm.sample_rate_hz, dm.fit, dm.peak_region_hz, dm.peak, dm.block
+    errors: dict[str, str] = {"least_squares": dm.error} if dm.error else {}
 
     def attempt(name, fn, *args, **kw):
         try:
@@ -135,41 +236,32 @@ def analyze_decay(x: np.ndarray, sample_rate_hz: float, *, noise: float | None =
             return None
 
     t = np.arange(y.size) / fs
-    start_pencil = attempt("matrix_pencil", matrix_pencil, y, fs, noise, peak.freq_hz, max_modes=max_modes)
-    fit, candidates = None, []
-    try:
-        fit, candidates = _select_model(t, y, fs, peak, region, start_pencil, noise, max_modes, limit_cycle)
-    except NotIdentifiable as exc:
-        errors["least_squares"] = str(exc)
-    model_noise = fit.noise if fit is not None else white(noise)
-    pencil = start_pencil
-    if fit is not None and not model_noise.white:  # the pencil again, on the prewhitened record
-        pencil = attempt("matrix_pencil", _whitened_pencil, y, fs, model_noise, peak.freq_hz, max_modes)
-    ld = attempt("log_decrement", log_decrement, y, fs, model_noise.std, peak.freq_hz)
-    bb = None
+    model_noise = fit.noise if fit is not None else white(dm.noise_guess)
+    pencil = attempt("matrix_pencil", _pencil, y, fs, model_noise, dm.noise_guess, peak.freq_hz, max_modes, fit, t)
     if fit is not None:
-        main = fit.mode(primary_mode(fit, t[-1]))
-        if main.zeta < 0.2 and main.fd_hz * t[-1] >= 6:
-            clean = y - _others(fit, t)
-            bb = attempt("hilbert", freevib, clean, fs, model_noise.std, main.fd_hz)
-        else:
-            errors["hilbert"] = (f"not run: FREEVIB needs six periods and zeta below 0.2 "
-                                 f"(zeta {main.zeta:.3g}, {main.fd_hz * t[-1]:.1f} periods)")
+        main = fit.mode(primary_mode(fit, t[-1], region))
+        clean = y - _others(fit, t, region)
     else:
-        bb = attempt("hilbert", freevib, y - np.median(y), fs, model_noise.std, peak.freq_hz)
-    hp = attempt("half_power", half_power, y, fs, model_noise.std)
+        main, clean = None, y - np.median(y)
+    ld = attempt("log_decrement", log_decrement, clean, fs, model_noise.std, peak.freq_hz)
+    bb = None
+    if main is not None and not (main.zeta < 0.2 and main.fd_hz * t[-1] >= 6):
+        errors["hilbert"] = (f"not run: FREEVIB needs six periods and zeta below 0.2 "
+                             f"(zeta {main.zeta:.3g}, {main.fd_hz * t[-1]:.1f} periods)")
+    else:
+        bb = attempt("hilbert", freevib, clean - np.median(clean), fs, model_noise.std,
+                     main.fd_hz if main is not None else peak.freq_hz)
+    hp = attempt("half_power", half_power, clean, fs, model_noise.std)
     offset = (k - 1) / (2 * sample_rate_hz)
     result = DecayAnalysis(fs, y.size, model_noise, offset, peak, region, fit, ld, bb, hp, pencil, errors,
-                           candidates=tuple(candidates), block=k)
+                           candidates=dm.fitted, block=k, tests=dm.tests)
     method, reason, chosen, more = _choose(result)
-    return replace(result, method=method, reason=reason, chosen=chosen, warnings=tuple(warns + more))
+    return replace(result, method=method, reason=reason, chosen=chosen, warnings=tuple(more))
 
 
 def unaveraged(fit, k: int, dt: float):
     """``fit`` (of means of k samples dt apart) as the model of the samples themselves: each
     exponential exp(s t) has its block-mean gain mean_j exp(s (j - (k-1)/2) dt) divided out."""
-    from dataclasses import replace as _replace
-
     st = fit.structure
     beta = fit.beta.copy()
     nb = st.baseline_order + 1
@@ -180,25 +272,7 @@ def unaveraged(fit, k: int, dt: float):
         g = block_gain(s, k, dt)
         c = complex(beta[nb + 2 * i], -beta[nb + 2 * i + 1]) / g
         beta[nb + 2 * i], beta[nb + 2 * i + 1] = c.real, -c.imag
-    return _replace(fit, beta=beta)
-
-
-def _refine_release(y: np.ndarray, lo: int, hi: int, fit_from: int, period: float, f_hz: float, fs: float,
-                    seg: Segment) -> int:
-    """The release in y[lo:hi] (``segment.release_changepoint``), the free decay fitted on up to
-    eight periods from ``fit_from`` on (one mode plus offset) and extrapolated back."""
-    stop = int(min(y.size, fit_from + 8 * period))
-    if stop - fit_from < max(8, period) or hi - lo < 3:
-        return fit_from if hi <= lo else lo
-    t = (np.arange(fit_from, stop) - fit_from) / fs
-    sigma0 = max(-seg.rate_per_s, 0.01 * 2 * math.pi * f_hz)
-    try:
-        fit = fit_structure(t, y[fit_from:stop], [sigma0, 2 * math.pi * f_hz], Structure(0, 1, False))
-    except (NotIdentifiable, np.linalg.LinAlgError):
-        return hi
-    tw = (np.arange(lo, hi) - fit_from) / fs
-    noise = float(np.std(fit.residual))
-    return release_changepoint(y, lo, hi, fit.predict(tw), noise)
+    return replace(fit, beta=beta)
 
 
 def averaging_block(sample_rate_hz: float, frequency_hz: float) -> int:
@@ -213,12 +287,10 @@ def peak_region(y: np.ndarray, fs: float, peak: Peak) -> tuple[float, float]:
     f = np.fft.rfftfreq(y.size, 1 / fs)
     k = int(np.clip(round(peak.freq_hz / peak.resolution_hz), 1, P.size - 1))
     level = P[k] / 10
-    lo = k
-    while lo > 1 and P[lo - 1] >= level:
-        lo -= 1
-    hi = k
-    while hi < P.size - 1 and P[hi + 1] >= level:
-        hi += 1
+    below = np.flatnonzero(P[:k] < level)
+    lo = int(below[-1]) + 1 if below.size else 1
+    above = np.flatnonzero(P[k:] < level)
+    hi = k + int(above[0]) - 1 if above.size else P.size - 1
     df = f[1]
     return float(max(0.0, f[lo] - 2 * df)), float(f[hi] + 2 * df)
 
@@ -227,126 +299,331 @@ def _in_region(m: ModeEstimate, region) -> bool:
     return region[0] <= m.fd_hz <= region[1]
 
 
-def _select_model(t, y, fs, peak: Peak, region, pencil: Pencil | None, noise: float, max_modes: int,
-                  limit_cycle: bool) -> tuple[StructuredFit, list[dict]]:
-    """The model with the lowest BIC (see the module docstring), fitted under its noise model."""
-    starts = []
-    if pencil is not None:
-        starts += [(m.mode.sigma_per_s, 2 * math.pi * m.mode.fd_hz) for m in pencil.modes
-                   if _in_region(m.mode, region)][:1]
+# --------------------------------------------------------------------------- model selection
+
+def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, limit_cycle: bool,
+                  start) -> tuple[StructuredFit, list[dict], list[ComponentTest]]:
+    """The model (see the module docstring), fitted under its noise model; the models fitted
+    and the tests of the last round."""
+    duration = t[-1]
     omega0 = 2 * math.pi * peak.freq_hz
-    starts.append((0.05 * omega0 if not starts else starts[0][0], omega0))
-    best = None
+    first = Structure(1 if y.size > 40 else 0, 1, False)
+    fit = None
+    if isinstance(start, StructuredFit):
+        fit = _try(t, y, start.theta, start.structure, start.noise if not start.noise.white else None,
+                   duration, region)
+        i = primary_mode(start, start.t_range[1] - start.t_range[0])
+        start = (float(start.theta[2 * i]), float(start.theta[2 * i + 1]))
+    starts = [start] if start is not None else []
+    starts.append((_energy_decay_rate(y, fs, omega0), omega0))
     for s in starts:
-        f = _try(t, y, list(s), Structure(0, 1, False), None, t[-1])
-        if f is not None and (best is None or f.whitened_rss < best.whitened_rss):
-            best = f
-    if best is None:
+        if fit is not None:
+            break
+        fit = _try(t, y, list(s), first, None, duration, region)
+    if fit is None:  # the pencil's modes as starts
+        try:
+            p = matrix_pencil(y, fs, noise, peak.freq_hz, max_modes=2)
+            for m in p.modes:
+                fit = _try(t, y, [m.mode.sigma_per_s, 2 * math.pi * m.mode.fd_hz], first, None, duration, region)
+                if fit is not None:
+                    break
+        except (NotIdentifiable, np.linalg.LinAlgError):
+            pass
+    if fit is None:
         raise NotIdentifiable("least squares: no start converged to an oscillating mode")
-    tried: list[dict] = []
-    noise_model = None  # forward selection under white noise ...
-
-    def consider(current: StructuredFit, st: Structure, theta0) -> StructuredFit:
-        f = _try(t, y, theta0, st, noise_model, t[-1])
-        tried.append({"structure": st.describe(), "noise": "white" if noise_model is None else noise_model.describe(),
-                      "bic": f.bic if f is not None else None})
-        return f if f is not None and f.bic < current.bic else current
-
-    tried.append({"structure": best.structure.describe(), "noise": "white", "bic": best.bic})
-    for order in range(1, MAX_BASELINE_ORDER + 1):
-        new = consider(best, replace(best.structure, baseline_order=order), best.theta)
-        if new is best:
-            break
-        best = new
-    while best.structure.n_modes < max_modes:
-        st = replace(best.structure, n_modes=best.structure.n_modes + 1)
-        k = 2 * best.structure.n_modes
-        om = best.theta[1:k:2]
-        cands = _residual_modes(t, best, fs, noise)
-        if pencil is not None:
-            cands += [(m.mode.sigma_per_s, 2 * math.pi * m.mode.fd_hz) for m in pencil.modes[1:]]
-        cands = _distinct(cands, om)[:2]
-        better = best
+    fitted = [_described(fit)]
+    searched = {"damped mode": max(1.0, 3 * fs / 8 * duration)}
+    tests: list[ComponentTest] = []
+    failed: set = set()  # (structure, noise) that did not converge or left the peak region
+    dropped: set = set()  # components dropped once are not added again (no cycling)
+    for rnd in range(1, MAX_ROUNDS + 1):
+        band = lc_band(fit.mode(primary_mode(fit, duration, region)), region, duration)
+        searched["limit cycle"] = max(1.0, (band[1] - band[0]) * duration)
+        cands = [c for c in _candidates(t, fit, fs, region, max_modes, limit_cycle, noise) if c.name not in dropped]
+        J = fit.terms(t).jacobian(fit.beta)
+        nm = _noise_model(fit, J, cands)
+        step = _GaussNewton(fit, J, nm)
+        tests = []
+        drop = None
+        for name, idx, dof, which in _optional_components(fit, region):
+            stat = step.wald(idx)
+            thr = chi2_isf(TEST_ALPHA / searched.get(name, 1.0), dof)
+            tests.append(ComponentTest(name, "wald", stat, dof, searched.get(name, 1.0), thr, stat > thr, rnd))
+            if stat <= thr and (drop is None or stat / thr < drop[2]):
+                drop = (name, which, stat / thr)
+        passed = {}
         for c in cands:
-            f = consider(best, st, np.concatenate([best.theta[:k], c, best.theta[k:]]))
-            if f.bic < better.bic:
-                better = f
-        if better is best:
+            stat = step.score(whiten(c.columns, nm))
+            thr = chi2_isf(TEST_ALPHA / searched.get(c.name, 1.0), c.dof)
+            tests.append(ComponentTest(c.name, "score", stat, c.dof, searched.get(c.name, 1.0), thr, stat > thr, rnd))
+            if stat > thr:
+                passed[c.name] = (c, stat, math.log(searched.get(c.name, 1.0)) + chi2_logsf(stat, c.dof))
+        st, theta = fit.structure, fit.theta
+        steady = _steady_mode(fit, step, region) if limit_cycle and not st.sustained else None
+        if steady is not None:  # a further mode that neither decays nor grows is the limit cycle
+            i = steady
+            tests.append(ComponentTest("damped mode's decay rate", "wald", step.wald([st.n_linear + 2 * i]), 1, 1.0,
+                                       chi2_isf(TEST_ALPHA, 1), False, rnd))
+            st = replace(st, n_modes=st.n_modes - 1, sustained=True)
+            theta = np.append(np.delete(theta, [2 * i, 2 * i + 1]), theta[2 * i + 1])
+            drop, passed = None, {}
+        if drop is not None:
+            st, theta = _without(st, theta, drop[0], drop[1])
+            dropped.add(drop[0])
+            if drop[0].endswith("drift"):  # not a drift order dropped and another added at once
+                passed = {k: v for k, v in passed.items() if not k.endswith("drift")}
+        new = None
+        if "limit cycle" in passed and "damped mode" in passed:
+            st, theta, new = _line_or_mode(t, y, st, theta, passed, nm, duration, region, step.s2)
+        else:
+            add = _preferred(passed)
+            if add is not None:
+                st, theta = add.extend(st, theta, drop)
+        if st == fit.structure and _same_noise(nm, fit.noise, y.size):
             break
-        best = better
-    if limit_cycle:
-        main = best.mode(primary_mode(best, t[-1]))
-        if main.zeta > 0:
-            wn = 2 * math.pi * main.fn_hz
-            f = consider(best, replace(best.structure, sustained=True), np.append(best.theta, wn))
-            if f is not best and region[0] <= f.omega_lc()[0] / (2 * math.pi) <= region[1]:
-                best = f  # a limit cycle of the mode oscillates in its spectral peak
-    if limit_cycle and not best.structure.sustained and best.structure.n_modes > 1:
-        # a second damped mode that neither decays nor grows is the limit cycle
-        main, k = primary_mode(best, t[-1]), 2 * best.structure.n_modes
-        for i in range(best.structure.n_modes):
-            if i != main and abs(best.theta[2 * i]) * t[-1] < 1.0:
-                st = replace(best.structure, n_modes=best.structure.n_modes - 1, sustained=True)
-                theta0 = np.append(np.delete(best.theta[:k], [2 * i, 2 * i + 1]), best.theta[2 * i + 1])
-                best = consider(best, st, theta0)
-                break
-    # ... then the noise model of what is left, and backward elimination under it: coloured
-    # noise looks like structure to a white-noise criterion
-    noise_model = fit_ar(best.residual, best.structure.n_params)
-    if not noise_model.white:
-        best = _try(t, y, best.theta, best.structure, noise_model, t[-1]) or best
-        while True:
-            smaller = [s_t for s_t in _reductions(best, t[-1]) if s_t is not None]
-            better = best
-            for st, theta0 in smaller:
-                f = consider(best, st, theta0)
-                if f.bic < better.bic:
-                    better = f
-            if better is best:
-                break
-            best = better
-    for _ in range(2):  # the noise model of the chosen model's residual, and the fit under it
-        noise_model = fit_ar(best.residual, best.structure.n_params)
-        if noise_model.white and best.noise.white:
+        if (st, nm.describe()) in failed:
             break
-        best = _try(t, y, best.theta, best.structure, noise_model, t[-1]) or best
-    return best, tried
+        new = new or _try(t, y, theta, st, nm, duration, region)
+        if new is None and st != fit.structure:
+            failed.add((st, nm.describe()))
+            new = _try(t, y, fit.theta, fit.structure, nm, duration, region) if not _same_noise(nm, fit.noise, y.size) else None
+        if new is None:
+            break
+        band = lc_band(new.mode(primary_mode(new, duration, region)), region, duration)
+        if new.structure.sustained and not band[0] <= new.omega_lc()[0] / (2 * math.pi) <= band[1]:
+            failed.add((new.structure, nm.describe()))  # a limit cycle of the mode oscillates near it
+            dropped.add("limit cycle")
+            continue
+        fit = new
+        fitted.append(_described(fit))
+    return fit, fitted, tests
 
 
-def _distinct(cands: list[tuple[float, float]], omegas: np.ndarray) -> list[tuple[float, float]]:
-    """Starting (sigma, omega) pairs more than 5 % in frequency from each other and from ``omegas``."""
-    out: list[tuple[float, float]] = []
-    for c in cands:
-        taken = np.concatenate([omegas, [o[1] for o in out]])
-        if c[1] > 0 and not np.any(np.abs(c[1] - taken) < 0.05 * max(c[1], 1e-12)):
-            out.append(c)
-    return out
-
-
-def _reductions(fit: StructuredFit, duration: float) -> list[tuple[Structure, np.ndarray]]:
-    """The structures one step smaller than ``fit``'s (no limit cycle, a lower baseline order,
-    one damped mode fewer but the main one), with their starting theta."""
-    st, th = fit.structure, fit.theta
-    out = []
-    k = 2 * st.n_modes
-    if st.sustained:
-        out.append((replace(st, sustained=False), th[:k]))
-    if st.baseline_order > 0:
-        out.append((replace(st, baseline_order=st.baseline_order - 1), th))
-    main = primary_mode(fit, duration)
+def _steady_mode(fit: StructuredFit, step: "_GaussNewton", region) -> int | None:
+    """A further damped mode (not the main one) inside the limit cycle's band whose decay rate is zero
+    within the test (Wald, one degree of freedom, at TEST_ALPHA): its index, else None."""
+    st = fit.structure
+    duration = fit.t_range[1] - fit.t_range[0]
+    main = primary_mode(fit, duration, region)
+    band = lc_band(fit.mode(main), region, duration)
+    thr = chi2_isf(TEST_ALPHA, 1)
     for i in range(st.n_modes):
-        if i != main and st.n_modes > 1:
-            out.append((replace(st, n_modes=st.n_modes - 1), np.delete(th, [2 * i, 2 * i + 1])))
+        w = fit.theta[2 * i + 1] / (2 * math.pi)
+        if i != main and band[0] <= w <= band[1] and step.wald([st.n_linear + 2 * i]) < thr:
+            return i
+    return None
+
+
+def _line_or_mode(t, y, st, theta, passed: dict, nm: NoiseModel, duration, region, s2: float):
+    """Both a limit cycle and a further damped mode passed: each is fitted, and the mode is
+    taken only if its decay rate (the one parameter more) lowers the whitened residual by more
+    than a one-degree-of-freedom likelihood-ratio test at TEST_ALPHA allows; a line whose
+    amplitude does not change is a limit cycle. Returns (structure, theta, fit or None)."""
+    fits = {}
+    for name in ("limit cycle", "damped mode"):
+        s_, th = passed[name][0].extend(st, theta, None)
+        fits[name] = (s_, th, _try(t, y, th, s_, nm, duration, region))
+    lc, mode = fits["limit cycle"][2], fits["damped mode"][2]
+    if mode is not None and (lc is None or (lc.whitened_rss - mode.whitened_rss) / s2 > chi2_isf(TEST_ALPHA, 1)):
+        return fits["damped mode"]
+    return fits["limit cycle"]
+
+
+def _preferred(passed: dict) -> "_Candidate | None":
+    """Of the candidates that passed their test, the one to add (a limit cycle and a damped
+    mode together are decided by ``_line_or_mode``): the most significant (smallest p-value,
+    the look-elsewhere factor included)."""
+    if not passed:
+        return None
+    return min(passed.values(), key=lambda cs: cs[2])[0]
+
+
+def _described(fit: StructuredFit) -> dict:
+    return {"structure": fit.structure.describe(), "noise": fit.noise.describe(), "bic": fit.bic}
+
+
+def _energy_decay_rate(y: np.ndarray, fs: float, omega: float) -> float:
+    """A first decay rate: the energy of a damped mode falls as exp(-2 sigma t), so 63 % of it
+    lies before t = 1 / (2 sigma); at least 0.01 omega (0.01 x the frequency)."""
+    e = np.cumsum((y - np.median(y)) ** 2)
+    if e[-1] <= 0:
+        return 0.05 * omega
+    t63 = (int(np.searchsorted(e, (1 - math.exp(-1)) * e[-1])) + 0.5) / fs
+    return max(1.0 / (2 * t63), 0.01 * omega)
+
+
+@dataclass
+class _Candidate:
+    name: str
+    columns: np.ndarray  # N x dof, unwhitened
+    dof: int
+    theta: tuple[float, ...]  # nonlinear parameters it brings
+
+    def extend(self, st: Structure, theta: np.ndarray, dropped) -> tuple[Structure, np.ndarray]:
+        k = 2 * st.n_modes
+        if self.name == "limit cycle":
+            return replace(st, sustained=True), np.append(theta[:k], self.theta)
+        if self.name.endswith("drift"):
+            return replace(st, baseline_order=st.baseline_order + 1), theta
+        new = np.concatenate([theta[:k], self.theta, theta[k:]])
+        return replace(st, n_modes=st.n_modes + 1), new
+
+
+DRIFT_NAMES = {1: "linear drift", 2: "quadratic drift"}
+
+
+def _candidates(t, fit: StructuredFit, fs: float, region, max_modes: int, limit_cycle: bool,
+                noise: float) -> list[_Candidate]:
+    """The components that could be added to ``fit``, in order of preference: a limit cycle
+    (a sustained oscillation at the residual's spectral peak inside the decay's peak region), the
+    next drift order, a further damped mode (the residual's strongest)."""
+    st = fit.structure
+    out = []
+    duration = t[-1]
+    main = fit.mode(primary_mode(fit, duration, region))
+    if limit_cycle and not st.sustained and main.zeta > 0:
+        w = _residual_line(fit.residual, fs, lc_band(main, region, duration))
+        if w is not None:
+            out.append(_Candidate("limit cycle", np.column_stack([np.cos(w * t), np.sin(w * t)]), 2, (w,)))
+    if st.baseline_order < MAX_BASELINE_ORDER:
+        order = st.baseline_order + 1
+        col = legendre_basis(t, order, fit.t_range)[:, order:]
+        out.append(_Candidate(DRIFT_NAMES[order], col, 1, ()))
+    if st.n_modes < max_modes:
+        poles = [complex(-fit.theta[2 * i], fit.theta[2 * i + 1]) for i in range(st.n_modes)]
+        if st.sustained:
+            poles.append(complex(0.0, fit.theta[2 * st.n_modes]))
+        for sigma, w in _distinct(_residual_modes(t, fit, fs, noise, main), poles)[:1]:
+            e = np.exp(-sigma * t)
+            out.append(_Candidate("damped mode", np.column_stack([e * np.cos(w * t), e * np.sin(w * t)]), 2,
+                                  (sigma, w)))
     return out
 
 
-def _try(t, y, theta0, st: Structure, noise, duration) -> StructuredFit | None:
+def lc_band(main: ModeEstimate, region, duration: float) -> tuple[float, float]:
+    """Where a limit cycle of the main mode may oscillate [Hz]: from its damped frequency less
+    its half-power half-width sigma / 2 pi to its natural frequency plus that (at least two
+    Fourier bins either side), inside the spectral peak region."""
+    half = max(abs(main.sigma_per_s) / (2 * math.pi), 2.0 / duration)
+    return max(region[0], main.fd_hz - half), min(region[1], main.fn_hz + half)
+
+
+def _residual_line(residual: np.ndarray, fs: float, region) -> float | None:
+    """Angular frequency of the residual's periodogram peak inside ``region`` (zero padded 4x)."""
+    n = residual.size
+    m = 4 * n
+    P = np.abs(np.fft.rfft(residual - residual.mean(), m)) ** 2
+    f = np.fft.rfftfreq(m, 1 / fs)
+    sel = np.flatnonzero((f >= region[0]) & (f <= region[1]) & (f > 0))
+    if sel.size == 0:
+        return None
+    return 2 * math.pi * float(f[sel[np.argmax(P[sel])]])
+
+
+def _noise_model(fit: StructuredFit, J: np.ndarray, cands: list[_Candidate]) -> NoiseModel:
+    """AR model of the fit's residual with the model's Jacobian ``J`` and the candidates'
+    columns projected out (what a better fit of the model, a limit cycle, a drift or a mode the
+    model does not hold yet would take is not coloured noise)."""
+    C = np.hstack([J] + [c.columns for c in cands])
+    coef = np.linalg.lstsq(C, fit.residual, rcond=None)[0]
+    return fit_ar(fit.residual - C @ coef, C.shape[1])
+
+
+def _same_noise(a: NoiseModel, b: NoiseModel, n: int) -> bool:
+    if a.order != b.order:
+        return False
+    return a.white or float(np.max(np.abs(np.subtract(a.coefficients, b.coefficients)))) < 2 / math.sqrt(n)
+
+
+class _GaussNewton:
+    """One Gauss-Newton step of ``fit`` under noise model ``nm``: the whitened Jacobian (QR),
+    the whitened residual orthogonal to it, its variance, the stepped parameters and their
+    covariance, for the Wald and score tests."""
+
+    def __init__(self, fit: StructuredFit, J: np.ndarray, nm: NoiseModel):
+        if fit.whitened_jacobian is not None and nm.coefficients == fit.noise.coefficients:
+            Jw, ew = fit.whitened_jacobian, fit.whitened_residual
+        else:
+            Jw = whiten(J, nm)
+            ew = whiten(fit.residual, nm)
+        self.q, r = np.linalg.qr(Jw)
+        qe = self.q.T @ ew
+        self.e = ew - self.q @ qe
+        n, p = Jw.shape
+        self.s2 = float(self.e @ self.e) / max(n - p, 1)
+        try:
+            rinv = np.linalg.inv(r)
+        except np.linalg.LinAlgError:
+            rinv = np.linalg.pinv(r)
+        self.params = np.concatenate([fit.beta, fit.theta]) + rinv @ qe
+        self.cov = self.s2 * (rinv @ rinv.T)
+
+    def wald(self, idx) -> float:
+        idx = np.atleast_1d(idx)
+        v = self.params[idx]
+        C = self.cov[np.ix_(idx, idx)]
+        try:
+            return float(v @ np.linalg.solve(C, v))
+        except np.linalg.LinAlgError:
+            return 0.0
+
+    def score(self, Cw: np.ndarray) -> float:
+        Cp = Cw - self.q @ (self.q.T @ Cw)
+        g = Cp.T @ self.e
+        try:
+            return float(g @ np.linalg.solve(Cp.T @ Cp, g)) / self.s2
+        except np.linalg.LinAlgError:
+            return 0.0
+
+
+def _optional_components(fit: StructuredFit, region) -> list[tuple[str, list[int], int, int]]:
+    """(name, indices into [beta, theta], dof, mode number) of every component a model may
+    drop: the drift's top order, the limit cycle's amplitude, each further damped mode's
+    amplitude."""
+    st = fit.structure
+    out = []
+    if st.baseline_order > 0:
+        out.append((DRIFT_NAMES.get(st.baseline_order, "drift"), [st.baseline_order], 1, -1))
+    nb = st.baseline_order + 1
+    if st.sustained:
+        j = nb + 2 * st.n_modes
+        out.append(("limit cycle", [j, j + 1], 2, -1))
+    main = primary_mode(fit, fit.t_range[1] - fit.t_range[0], region)
+    for i in range(st.n_modes):
+        if i != main:
+            out.append(("damped mode", [nb + 2 * i, nb + 2 * i + 1], 2, i))
+    return out
+
+
+def _without(st: Structure, theta: np.ndarray, name: str, which: int) -> tuple[Structure, np.ndarray]:
+    k = 2 * st.n_modes
+    if name == "limit cycle":
+        return replace(st, sustained=False), theta[:k]
+    if name == "damped mode":
+        return replace(st, n_modes=st.n_modes - 1), np.delete(theta, [2 * which, 2 * which + 1])
+    return replace(st, baseline_order=st.baseline_order - 1), theta
+
+
+def _distinct(cands: list[tuple[float, float]], poles: list[complex]) -> list[tuple[float, float]]:
+    """Starting (sigma, omega) pairs whose poles -sigma + i omega lie more than 5 % of their
+    magnitude from each other and from ``poles`` (a heavily damped decay and a limit cycle at
+    nearly its frequency are distinct: their decay rates differ)."""
+    out: list[tuple[float, float]] = []
+    for sig, w in cands:
+        z = complex(-sig, w)
+        taken = list(poles) + [complex(-a, b) for a, b in out]
+        if w > 0 and all(abs(z - p) >= 0.05 * abs(z) for p in taken):
+            out.append((sig, w))
+    return out
+
+
+def _try(t, y, theta0, st: Structure, noise, duration, region=None) -> StructuredFit | None:
     """A fit whose main mode oscillates (``_oscillates``), or None."""
     try:
         fit = fit_structure(t, y, theta0, st, noise)
     except (NotIdentifiable, np.linalg.LinAlgError, ValueError):
         return None
-    return fit if _oscillates(fit.mode(primary_mode(fit, duration)), duration) else None
+    return fit if _oscillates(fit.mode(primary_mode(fit, duration, region)), duration) else None
 
 
 def _oscillates(m: ModeEstimate, duration: float) -> bool:
@@ -355,52 +632,81 @@ def _oscillates(m: ModeEstimate, duration: float) -> bool:
     return -0.9 < m.zeta < 0.9 and m.fd_hz * duration >= 1 and m.fd_stderr_hz < 0.2 * m.fd_hz
 
 
-def primary_mode(fit: StructuredFit, duration: float) -> int:
-    """The oscillating damped mode with the largest rms over the record. Other components may
-    be anything that improves the fit (an overdamped displacer is a pair of real exponentials,
-    the zeta -> 1 limit of the model); they are nuisance terms."""
-    t = np.linspace(0.0, duration, 512)
-    rms = []
-    for i in range(fit.structure.n_modes):
-        m = fit.mode(i)
-        amp = fit.amplitude(i)[0]
-        rms.append(math.sqrt(np.mean((amp * np.exp(-m.sigma_per_s * t)) ** 2)) if _oscillates(m, duration) else -1.0)
-    return int(np.argmax(rms))
+def primary_mode(fit: StructuredFit, duration: float, region=None) -> int:
+    """The main mode: of the oscillating damped modes (inside the spectral peak region, if
+    any is), the one with the largest amplitude at the release. Other components may be
+    anything that improves the fit (an overdamped displacer is a pair of real exponentials, the
+    zeta -> 1 limit of the model); they are nuisance terms."""
+    n = fit.structure.n_modes
+    if n == 1:
+        return 0
+    modes = [fit.mode(i) for i in range(n)]
+    ok = [_oscillates(m, duration) for m in modes]
+    inside = [o and (region is None or _in_region(m, region)) for m, o in zip(modes, ok)]
+    pool = inside if any(inside) else ok
+    amps = [fit.amplitude(i)[0] if pool[i] else -1.0 for i in range(n)]
+    return int(np.argmax(amps))
 
 
-def _others(fit: StructuredFit, t: np.ndarray) -> np.ndarray:
-    """The fitted model without its main mode: baseline, other modes, limit cycle."""
+def _others(fit: StructuredFit, t: np.ndarray, region=None) -> np.ndarray:
+    """The fitted model without its main mode and its offset: drift, other modes, limit cycle."""
     st = fit.structure
-    i = primary_mode(fit, t[-1])
+    i = primary_mode(fit, t[-1], region)
     beta = fit.beta.copy()
     j = st.baseline_order + 1 + 2 * i
     beta[j:j + 2] = 0.0
+    beta[0] = 0.0
     return fit.terms(t).basis() @ beta
 
 
-def _residual_modes(t, fit: StructuredFit, fs: float, noise: float) -> list[tuple[float, float]]:
-    """Starts for one more mode from what the fit leaves: the residual's spectral peak below
-    fs / 8 with the main mode's damping ratio, and the residual's strongest matrix-pencil mode
-    (order 3: one mode and the offset, significant or not)."""
-    main = fit.mode(primary_mode(fit, t[-1]))
+def _residual_modes(t, fit: StructuredFit, fs: float, noise: float, main: ModeEstimate) -> list[tuple[float, float]]:
+    """Starts for one more mode from what the fit leaves: the residual's strongest matrix-pencil
+    mode (order 3: one mode and the offset, significant or not), then the residual's spectral
+    peak below fs / 8 with the main mode's damping ratio."""
     residual = fit.residual
     starts = []
     try:
-        w = 2 * math.pi * spectral_peak(residual, fs, noise, max_hz=fs / 8).freq_hz
-        starts.append((abs(main.zeta) * w, w))
-        pencil = matrix_pencil(residual, fs, noise, main.fd_hz, max_modes=1, order=3)
+        pencil = matrix_pencil(residual, fs, noise, main.fd_hz, max_modes=1, order=3, max_samples=200)
         starts += [(m.mode.sigma_per_s, 2 * math.pi * m.mode.fd_hz) for m in pencil.modes]
     except (NotIdentifiable, np.linalg.LinAlgError):
+        pass
+    try:
+        w = 2 * math.pi * spectral_peak(residual, fs, noise, max_hz=fs / 8).freq_hz
+        starts.append((abs(main.zeta) * w, w))
+    except NotIdentifiable:
         pass
     return starts
 
 
-def _whitened_pencil(y, fs, noise: NoiseModel, fd_hint: float, max_modes: int) -> Pencil:
-    """The matrix pencil on the prewhitened record: an AR filter maps every exponential onto
-    itself (times a constant) and the noise onto white innovations, so the pencil's poles are
-    those of the record and its Cramer-Rao bound is that of white noise of the innovation std."""
-    return matrix_pencil(whiten(y, noise)[noise.order:], fs, noise.innovation_std, fd_hint, max_modes=max_modes)
+def _pencil(y, fs, model_noise: NoiseModel, noise: float, fd_hint: float, max_modes: int,
+            fit: StructuredFit | None, t: np.ndarray) -> Pencil:
+    """The matrix pencil of the record (prewhitened when the noise is coloured: an AR filter
+    maps every exponential onto itself, times a constant, and the noise onto white innovations,
+    so the poles are those of the record), its main mode's error the Cramer-Rao bound at its
+    estimate under the fitted model (drift, limit cycle, noise model) when there is one."""
+    if model_noise.white:
+        p = matrix_pencil(y, fs, noise if fit is None else model_noise.std, fd_hint, max_modes=max_modes)
+    else:
+        p = matrix_pencil(whiten(y, model_noise)[model_noise.order:], fs, model_noise.innovation_std, fd_hint,
+                          max_modes=max_modes)
+    if fit is None:
+        return p
+    st = fit.structure
+    m = p.modes[0]
+    main = DampedSinusoid(m.amplitude, m.phase_rad, m.mode.sigma_per_s, 2 * math.pi * m.mode.fd_hz)
+    lc = None
+    if st.sustained:
+        amp, _, phase = fit.amplitude(st.n_modes)
+        lc = DampedSinusoid(amp, phase, 0.0, fit.omega_lc()[0])
+    try:
+        bound = cramer_rao_bound(t, p.offset, [main], model_noise.std, baseline_order=st.baseline_order,
+                                 sustained=lc, noise=model_noise)[0]
+    except (np.linalg.LinAlgError, ValueError):
+        return p
+    return replace(p, modes=(PencilMode(bound, m.amplitude, m.phase_rad),) + p.modes[1:])
 
+
+# --------------------------------------------------------------------------- the choice
 
 WHAT = {
     "least_squares": "maximum-likelihood (generalised least squares) fit of {model}",
@@ -414,9 +720,10 @@ WHAT = {
 def _choose(a: DecayAnalysis) -> tuple[str, str, ModeEstimate, list[str]]:
     """The method to trust, why, its estimate (errors widened where honest methods disagree)
     and warnings. A candidate needs a damping ratio (finite stderr, 0 < zeta < 0.9) whose damped
-    frequency lies in the spectrum's peak region."""
+    frequency lies in the spectrum's peak region, with a full cycle of it in the record."""
     why_not, warns = [], []
     lo, hi = a.peak_region_hz
+    duration = a.n_samples / a.sample_rate_hz
     for name in ("least_squares", "matrix_pencil", "hilbert", "log_decrement", "half_power"):
         m = a.mode(name)
         if m is None:
@@ -427,6 +734,9 @@ def _choose(a: DecayAnalysis) -> tuple[str, str, ModeEstimate, list[str]]:
             continue
         if not lo <= m.fd_hz <= hi:
             why_not.append(f"{name}'s f_d {m.fd_hz:.4g} Hz lies outside the spectral peak ({lo:.4g}-{hi:.4g} Hz)")
+            continue
+        if m.fd_hz * duration < 1:
+            why_not.append(f"{name}'s f_d {m.fd_hz:.4g} Hz makes less than one cycle in the record ({duration:.3g} s)")
             continue
         what = WHAT[name].format(model=a.fit.structure.describe() if a.fit else "")
         if name == "least_squares":

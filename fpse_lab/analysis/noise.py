@@ -22,9 +22,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from functools import lru_cache
+
 import numpy as np
-from scipy.signal import lfilter
-from scipy.special import gammaincc
+
+from fpse_lab.analysis.dsp import chi2_sf
 
 MAX_AR_ORDER = 6
 LJUNG_BOX_LAGS = 20
@@ -130,12 +132,14 @@ def ljung_box(gamma: np.ndarray, n: int, n_params: int = 0, lags: int = LJUNG_BO
         return math.nan
     rho = gamma[1:h + 1] / gamma[0]
     q = n * (n + 2) * float(np.sum(rho**2 / (n - np.arange(1, h + 1))))
-    return float(gammaincc(h / 2, q / 2))
+    return chi2_sf(q, h)
 
 
-def _stationary_start(phi: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
+@lru_cache(maxsize=64)
+def _stationary_start(phi: tuple[float, ...]) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
     """Predictors of orders 0..p-1 and the relative innovation variances v_k / v_p for the
     first p samples of a stationary AR(p) process with coefficients ``phi``."""
+    phi = np.asarray(phi, dtype=float)
     p = phi.size
     # autocovariances of the AR process with unit innovation variance (Yule-Walker, solved)
     A = np.zeros((p + 1, p + 1))
@@ -147,22 +151,28 @@ def _stationary_start(phi: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
     b[0] = 1.0
     gamma = np.linalg.solve(A, b)
     phis, v = levinson(gamma, p)
-    return phis, v / v[p]
+    return tuple(phis), v / v[p]
 
 
 def whiten(v: np.ndarray, noise: NoiseModel) -> np.ndarray:
     """The innovations of ``v`` (1-D, or 2-D with time along axis 0) under the AR model of
-    ``noise``: exact for the first p samples, so no sample is dropped. White noise of the model
-    becomes white noise of variance innovation_std^2; a white model leaves ``v`` as it is."""
+    ``noise``: e_n = v_n - sum_k phi_k v_(n-k) (an FIR filter), exact for the first p samples
+    (the Levinson predictors of lower order, scaled to the same innovation variance), so no
+    sample is dropped. White noise of the model becomes white noise of variance
+    innovation_std^2; a white model leaves ``v`` as it is."""
     if noise.white:
         return v
-    phi = np.asarray(noise.coefficients)
-    p = phi.size
-    a = np.concatenate([[1.0], -phi])
-    out = lfilter(a, [1.0], v, axis=0)
-    phis, rel = _stationary_start(phi)
-    for k in range(min(p, v.shape[0])):
-        pred = phis[k] @ v[k - 1::-1][: k] if k else 0.0
+    phi = noise.coefficients
+    p = len(phi)
+    v = np.asarray(v, dtype=float)
+    out = v.copy()
+    n = v.shape[0]
+    for k, c in enumerate(phi, start=1):
+        if k < n:
+            out[p:] -= c * v[p - k:n - k]
+    phis, rel = _stationary_start(tuple(phi))
+    for k in range(min(p, n)):
+        pred = phis[k] @ v[k - 1::-1][:k] if k else 0.0
         out[k] = (v[k] - pred) / math.sqrt(rel[k])
     return out
 

@@ -4,37 +4,40 @@ A lab run is a probe rest offset, white noise, and an oscillation now and then: 
 seconds that decay in 0.3-3 s, or a sustained (limit-cycle) or growing oscillation when the
 engine runs. The channel is read in chunks, never whole (``channel.read(start, stop)``):
 
-1. each chunk is low-passed (Butterworth, state carried between chunks) and decimated, then
-   high-passed to remove the rest offset and its drift;
-2. the analytic-signal envelope (Hilbert transform, computed on overlapping blocks) and the
-   amplitude-weighted instantaneous frequency are averaged to ``rate_hz`` points;
-3. the white-noise level is measured on every raw chunk (spectrum.noise_std) and carried
-   through the filters, which gives the envelope's noise floor;
+1. each chunk is block-averaged to about 8 times the top of the band (``decimate``) and its
+   white-noise level measured (spectrum.noise_std on blocks, the median over them);
+2. the band-pass (a zero-phase Butterworth magnitude: high-pass at the band's low edge to
+   remove the rest offset and its drift, low-pass at its top) and the analytic signal are made
+   by FFT on overlapping blocks; the envelope and the amplitude-weighted instantaneous
+   frequency are averaged to ``rate_hz`` points, and the noise carried through the band-pass
+   gives the envelope's noise floor;
+3. once the oscillation's frequency is known, the envelope is made again from the same block
+   means with the high-pass at a fifth of it (a pluck's hold is a step whose slow transient
+   would beat with the oscillation);
 4. regions above the floor (hysteresis 8 / 3 x floor) are split at pluck events, or without
-   events at rises of the envelope by a factor 3 or more; each piece is classified from its
-   log-envelope: a rise over several periods is 'growing', an amplitude that changes by less
-   than 10 % is a 'limit_cycle', one that falls is a 'decay' (a long flat part before the fall,
-   longer than the fall's time constant, is a limit cycle that then stops).
+   events at rises of the envelope by a factor 3 or more within a few periods; each piece is
+   classified from its log-envelope: a rise over several periods is 'growing', an amplitude
+   that changes by less than 10 % is a 'limit_cycle', one that falls is a 'decay' (a long flat
+   part before the fall, longer than the fall's time constant, is a limit cycle that then stops).
 
-Memory is one chunk plus a few floats per envelope point. ``read_block_means`` then reads one
-segment, averaged over blocks of raw samples; averaging maps each damped exponential exp(s t)
-onto another with the same s, so it changes neither frequency nor damping, and keeps white
-noise white.
+Memory: one chunk, the block means (at most MAX_CACHED of them are kept for the second
+envelope; a longer channel is read again) and a few floats per envelope point.
+``read_block_means`` then reads one segment, averaged over blocks of raw samples; averaging
+maps each damped exponential exp(s t) onto another with the same s, so it changes neither
+frequency nor damping, and keeps white noise white.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Iterable, Iterator
+from typing import Iterable
 
 import numpy as np
-from scipy.ndimage import binary_closing, label
-from scipy.signal import butter, find_peaks, sosfilt, sosfilt_zi, sosfreqz
-
-from fpse_lab.analysis.modal import NotIdentifiable
-from fpse_lab.analysis.spectrum import analytic_signal, noise_std
 from fpse_lab.analysis.channel import Channel
+from fpse_lab.analysis.dsp import chi2_isf, fast_length, runs
+from fpse_lab.analysis.modal import NotIdentifiable
+from fpse_lab.analysis.spectrum import noise_std
 
 ON, OFF = 8.0, 3.0  # envelope thresholds, multiples of the band-passed noise std
 NOISE_BLOCK = 4096  # raw samples per noise estimate
@@ -70,99 +73,312 @@ class Segment:
     onset: str  # "event" or "envelope"
 
 
-def channel_envelope(channel: Channel, *, band_hz: tuple[float, float] = (0.3, 150.0),
-                     rate_hz: float = 100.0, chunk: int = 1 << 18) -> Envelope:
-    """Decimated analytic envelope of ``channel`` in the band ``band_hz``, read chunk by chunk."""
+@dataclass(frozen=True)
+class Decimated:
+    """A channel read once, chunk by chunk, into block means of ``q`` raw samples (NaN held at
+    the last good value; ``bad`` marks a block that held a NaN that was not bridged), and what
+    was learnt on the way: the white noise of the raw samples, NaN holes, the range, and the
+    mean Hann periodogram of the block means (``spectrum_hz``, ``spectrum``, per bin: white
+    noise of variance s^2 gives s^2). ``data`` is None when more than MAX_CACHED block means
+    would have to be kept (the channel is then read again)."""
+
+    q: int
+    sample_rate_hz: float  # of the block means
+    size: int
+    data: np.ndarray | None
+    bad: np.ndarray | None
+    noise_std: float
+    n_nan: int
+    n_holes: int
+    minimum: float
+    maximum: float
+    bridged_holes: int
+    bridged_samples: int
+    spectrum_hz: np.ndarray
+    spectrum: np.ndarray
+    blocks: int  # periodograms averaged in ``spectrum``
+
+    def noise_spectrum(self) -> np.ndarray:
+        """The noise's periodogram (per bin, like ``spectrum``), coloured or white: in bands a
+        third of an octave wide, the lower quartile of ``spectrum`` over that of the noise
+        alone (a decay's or a limit cycle's peak fills few of a band's bins); never below
+        the white noise measured above a quarter of the rate."""
+        f, P = self.spectrum_hz, self.spectrum
+        white = (self.noise_std**2 / self.q) if math.isfinite(self.noise_std) else 0.0
+        if f.size < 8:
+            return np.full(f.size, white)
+        q25 = chi2_isf(0.75, 2 * self.blocks) / (2 * self.blocks)  # quartile of the noise alone, over its mean
+        edges = f[1] * 2.0 ** (np.arange(0, math.log2(f[-1] / f[1]) + 1 / 3, 1 / 3))
+        centres, levels = [], []
+        for lo, hi in zip(edges[:-1], edges[1:]):
+            sel = (f >= lo) & (f < hi)
+            if sel.sum() >= 4:
+                centres.append(math.sqrt(lo * hi))
+                levels.append(np.percentile(P[sel], 25) / q25)
+        if not centres:
+            return np.full(f.size, white)
+        S = np.interp(f, centres, levels)
+        return np.maximum(S, white)
+
+    def band_noise_std(self, f_lo: float, f_hi: float) -> float:
+        """Std of the noise of the block means after the band-pass of ``channel_envelope``
+        (from ``noise_spectrum``; inf when there is no spectrum to tell)."""
+        f = self.spectrum_hz
+        if f.size < 8:
+            return math.inf
+        return float(math.sqrt(np.mean(_band_gain(f, f_lo, f_hi) ** 2 * self.noise_spectrum())))
+
+    def dominant_hz(self, band_hz: tuple[float, float]) -> float:
+        """The weighted median frequency in ``band_hz`` of the velocity's periodogram (f^2 times
+        that of the block means) where it stands clear of the noise: a pluck's hold and the
+        probe's drift are slow and weigh little there, the oscillation does. NaN if nothing does."""
+        var = (self.noise_std**2 / self.q) if math.isfinite(self.noise_std) else 0.0
+        f, P = self.spectrum_hz, self.spectrum
+        inside = (f >= band_hz[0]) & (f <= band_hz[1])
+        # a bin of the mean of B periodograms of white noise is var chi2(2B) / 2B: clear of it
+        # means above what one bin in a hundred times the band's count would reach
+        level = var * chi2_isf(0.01 / max(int(inside.sum()), 1), 2 * self.blocks) / (2 * self.blocks)
+        sel = inside & (P > level)
+        if not sel.any():
+            return math.nan
+        return _weighted_median(f[sel], f[sel] ** 2 * (P[sel] - var))
+
+
+MAX_CACHED = 1 << 23  # block means kept in memory between the two passes; beyond, the channel is read again
+
+
+def decimation(sample_rate_hz: float, f_hi: float) -> int:
+    """Raw samples per block mean: about 8 block means per period of ``f_hi`` (a block mean is a
+    low-pass whose nulls fall on the multiples of the new rate, where aliasing would land at DC)."""
+    return max(1, int(sample_rate_hz // (8 * f_hi)))
+
+
+def decimate(channel: Channel, f_hi: float, chunk: int = 1 << 18) -> Decimated:
+    """Block means of ``channel`` (``decimation``) read in chunks, and their statistics. The
+    white-noise level of the raw samples is the median over blocks of NOISE_BLOCK means of
+    ``spectrum.noise_std`` (above a quarter of the new rate), times sqrt(q)."""
     fs = float(channel.sample_rate_hz)
-    f_lo, f_hi = band_hz[0], min(band_hz[1], 0.4 * fs)
-    q = max(1, int(fs // (5 * f_hi)))  # decimation after the low-pass
+    q = decimation(fs, f_hi)
     fs_d = fs / q
-    r = max(1, int(round(fs_d / rate_hz)))
-    lowpass = butter(6, f_hi, fs=fs, output="sos") if q > 1 else None
-    highpass = butter(2, f_lo, btype="highpass", fs=fs_d, output="sos")
-    noise, n_nan, n_holes, bridged = [], 0, 0, [0, 0]
-    nan_tail = False
-    lo, hi = math.inf, -math.inf
+    st = _Stats()
+    data, bads, size = [], [], 0
+    for y, bq in _block_means(channel, q, chunk, st):
+        size += y.size
+        if size <= MAX_CACHED:
+            data.append(y)
+            bads.append(bq)
+        clean = _longest_clean_run(y, bq)
+        blocks = clean.size // NOISE_BLOCK
+        if blocks:
+            sig, f, P = _periodograms(clean[: blocks * NOISE_BLOCK].reshape(blocks, NOISE_BLOCK), fs_d)
+            st.noise += sig
+            st.add_spectrum(f, P.sum(axis=0), blocks)
+        elif 16 <= clean.size and not st.noise:
+            sig, f, P = _periodograms(clean[None, :], fs_d)
+            st.noise += [v for v in sig if math.isfinite(v)]
+            st.short = (f, P[0])
+    if size == 0:
+        raise NotIdentifiable("record too short for an envelope")
+    sigma = float(np.median(st.noise)) * math.sqrt(q) if st.noise else math.nan
+    f, P = st.spectrum_f, st.spectrum_sum / st.spectrum_n if st.spectrum_n else None
+    if P is None:
+        f, P = st.short if st.short is not None else (np.zeros(1), np.zeros(1))
+    cached = size <= MAX_CACHED
+    return Decimated(q, fs_d, size, np.concatenate(data) if cached else None,
+                     np.concatenate(bads) if cached else None, sigma, st.n_nan, st.n_holes, st.lo, st.hi,
+                     st.bridged_holes, st.bridged_samples, f, P, max(st.spectrum_n, 1))
 
-    def decimated() -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        nonlocal n_nan, n_holes, nan_tail, lo, hi
-        zi_lp = zi_hp = None
-        last = math.nan
-        phase = 0  # index within the raw chunk of the next kept sample
-        for start in range(0, len(channel), chunk):
-            x = channel.read(start, min(start + chunk, len(channel)))
+
+class _Stats:
+    """What ``_block_means`` and ``decimate`` learn on the way through a channel."""
+
+    def __init__(self):
+        self.noise: list[float] = []
+        self.n_nan = self.n_holes = self.bridged_holes = self.bridged_samples = 0
+        self.lo, self.hi = math.inf, -math.inf
+        self.spectrum_f = None
+        self.spectrum_sum = None
+        self.spectrum_n = 0
+        self.short = None
+
+    def add_spectrum(self, f, P_sum, n):
+        if self.spectrum_sum is None:
+            self.spectrum_f, self.spectrum_sum = f, P_sum.copy()
+        else:
+            self.spectrum_sum += P_sum
+        self.spectrum_n += n
+
+
+def _block_means(channel: Channel, q: int, chunk: int, stats: _Stats | None):
+    """(block means, bad) chunk by chunk: holes of at most BRIDGE_MAX samples bridged, longer
+    ones held at the last good value and marked bad; ``stats`` (if given) counts them."""
+    chunk = max(q, chunk // q * q)
+    nan_tail, last = False, math.nan
+    n = len(channel)
+    for start in range(0, n, chunk):
+        x = channel.read(start, min(start + chunk, n))
+        bad = np.isnan(x)
+        if bad.any():
+            x, nb, ns = bridge_short_holes(x)
             bad = np.isnan(x)
+            if stats is not None:
+                stats.bridged_holes += nb
+                stats.bridged_samples += ns
+                stats.n_nan += ns + int(bad.sum())
+                stats.n_holes += nb + int(np.sum(bad[1:] & ~bad[:-1]) + (bad[0] and not nan_tail))
+                if not bad.all():
+                    stats.lo, stats.hi = min(stats.lo, float(np.nanmin(x))), max(stats.hi, float(np.nanmax(x)))
             if bad.any():
-                x, nb, ns = bridge_short_holes(x)
-                bridged[0] += nb
-                bridged[1] += ns
-                n_nan += ns
-                n_holes += nb
-                bad = np.isnan(x)
-            if not bad.all():
-                lo, hi = min(lo, float(np.nanmin(x))), max(hi, float(np.nanmax(x)))
-            clean = _longest_clean_run(x, bad)
-            # on short blocks, so that the median over blocks ignores a few sharp events
-            for k in range(0, clean.size - NOISE_BLOCK + 1, NOISE_BLOCK):
-                noise.append(noise_std(clean[k:k + NOISE_BLOCK], 0.0, fs))
-            if 16 <= clean.size < NOISE_BLOCK and not noise:
-                noise.append(noise_std(clean, 0.0, fs))
-            if bad.any():
-                n_nan += int(bad.sum())
-                n_holes += int(np.sum(bad[1:] & ~bad[:-1]) + (bad[0] and not nan_tail))
                 x = _hold_fill(x, bad, last)
-            nan_tail = bool(bad[-1])
-            last = x[-1]
-            if lowpass is not None:
-                if zi_lp is None:
-                    zi_lp = sosfilt_zi(lowpass) * x[0]
-                x, zi_lp = sosfilt(lowpass, x, zi=zi_lp)
-            keep = slice(phase, None, q)
-            y, b = x[keep], bad[keep]
-            phase = (phase - x.size) % q
-            if zi_hp is None:  # start at the rest offset, not at the first sample (mid-swing)
-                zi_hp = sosfilt_zi(highpass) * np.median(y)
-            y, zi_hp = sosfilt(highpass, y, zi=zi_hp)
-            yield y, b
+        elif stats is not None:
+            stats.lo, stats.hi = min(stats.lo, float(x.min())), max(stats.hi, float(x.max()))
+        nan_tail = bool(bad[-1])
+        last = x[-1]
+        m = x.size // q * q
+        if m == 0:
+            continue
+        y = x[:m].reshape(-1, q).mean(axis=1) if q > 1 else x
+        bq = bad[:m].reshape(-1, q).any(axis=1) if q > 1 else bad
+        yield y, bq
 
-    margin = int(min(3.0 / f_lo, 60.0) * fs_d)
-    block = max(4 * margin, 1 << 15) // r * r
+
+def _periodograms(blocks: np.ndarray, fs: float) -> tuple[list[float], np.ndarray, np.ndarray]:
+    """Hann periodogram of every row of ``blocks`` (per bin, white noise of variance s^2 gives s^2)
+    and ``spectrum.noise_std`` of each (the median above fs/4)."""
+    n = blocks.shape[1]
+    w = np.hanning(n)
+    P = np.abs(np.fft.rfft((blocks - blocks.mean(axis=1, keepdims=True)) * w, axis=1)) ** 2 / np.sum(w**2)
+    f = np.fft.rfftfreq(n, 1.0 / fs)
+    band = (f >= fs / 4) & (f < 0.49 * fs)
+    if band.sum() < 4:
+        return [math.nan] * blocks.shape[0], f, P
+    return list(np.sqrt(np.median(P[:, band], axis=1) / math.log(2))), f, P
+
+
+def channel_envelope(channel: Channel, *, band_hz: tuple[float, float] = (0.3, 150.0),
+                     rate_hz: float = 100.0, chunk: int = 1 << 18, decimated: Decimated | None = None) -> Envelope:
+    """Analytic envelope of ``channel`` in the band ``band_hz``, averaged to about ``rate_hz``
+    points per second, with the amplitude-weighted instantaneous frequency of each point.
+
+    The channel is block-averaged (``decimate``; pass ``decimated`` to reuse one). The band-pass
+    is the magnitude response of a Butterworth high-pass of order 2 at the band's low edge times
+    a low-pass of order 6 at its top, applied without phase in the frequency domain on
+    overlapping blocks (a margin of 3 / f_lo on both sides), where the analytic signal is also
+    made; that signal has no negative frequencies, so it is evaluated at about twice the top of
+    the band only (its spectrum folded, which aliases less than the low-pass leaves there)."""
+    fs = float(channel.sample_rate_hz)
+    f_lo = band_hz[0]
+    f_hi = min(band_hz[1], 0.4 * fs)
+    dec = decimated if decimated is not None else decimate(channel, f_hi, chunk)
+    fs_d = dec.sample_rate_hz
+    D = max(1, int(fs_d // (2 * f_hi)))  # complex samples of the analytic signal: fs_d / D
+    r = max(1, int(round(fs_d / D / rate_hz)))  # of those per envelope point
+    unit = D * r
+    margin = -(-int(min(3.0 / f_lo, 60.0) * fs_d) // unit) * unit
+    block = max(4 * margin, 1 << 15) // unit * unit
+    stream = [(dec.data, dec.bad)] if dec.data is not None else _block_means(channel, dec.q, chunk, None)
     amp, freq, valid = [], [], []
-    for z, b in _analytic_blocks(decimated(), margin, block):
+    for z, b in _analytic_blocks(stream, margin, block, fs_d, f_lo, f_hi, D):
         m = (z.size // r) * r
         if m == 0:
             continue
-        a = np.abs(z)
-        dphi = np.angle(z[1:] * np.conj(z[:-1])) * fs_d / (2 * np.pi)
+        a2 = z.real**2 + z.imag**2
+        dphi = np.angle(z[1:] * np.conj(z[:-1])) * (fs_d / D) / (2 * np.pi)
         dphi = np.append(dphi, dphi[-1:]) if dphi.size else np.zeros(1)
-        w = a**2
-        amp.append(a[:m].reshape(-1, r).mean(axis=1))
-        ws = w[:m].reshape(-1, r).sum(axis=1)
-        freq.append((w[:m] * dphi[:m]).reshape(-1, r).sum(axis=1) / np.where(ws > 0, ws, 1.0))
-        valid.append(~b[:m].reshape(-1, r).any(axis=1))
+        amp.append(np.sqrt(a2)[:m].reshape(-1, r).mean(axis=1))
+        ws = a2[:m].reshape(-1, r).sum(axis=1)
+        freq.append((a2[:m] * dphi[:m]).reshape(-1, r).sum(axis=1) / np.where(ws > 0, ws, 1.0))
+        b = np.concatenate([b[: m * D], np.zeros(max(0, m * D - b.size), dtype=bool)])
+        valid.append(~b.reshape(-1, unit).any(axis=1))
     if not amp:
         raise NotIdentifiable("record too short for an envelope")
-    sigma = float(np.median(noise)) if noise else math.nan
-    f, h_lp = sosfreqz(lowpass, worN=4096, fs=fs) if lowpass is not None else (None, None)
-    grid = np.linspace(0, fs_d / 2, 4096)
-    _, h_hp = sosfreqz(highpass, worN=grid, fs=fs_d)
-    gain = np.abs(h_hp) ** 2 * (np.interp(grid, f, np.abs(h_lp) ** 2) if lowpass is not None else 1.0)
-    band_fraction = float(np.trapezoid(gain, grid) / (fs / 2))
+    amplitude, valid = np.concatenate(amp), np.concatenate(valid)
     return Envelope(
-        rate_hz=fs_d / r,
-        samples_per_point=q * r,
-        amplitude=np.concatenate(amp),
+        rate_hz=fs_d / unit,
+        samples_per_point=dec.q * unit,
+        amplitude=amplitude,
         frequency_hz=np.concatenate(freq),
-        valid=np.concatenate(valid),
-        noise_std=sigma,
-        floor=sigma * math.sqrt(band_fraction),
-        n_nan=n_nan,
-        n_holes=n_holes,
-        minimum=lo,
-        maximum=hi,
-        bridged_holes=bridged[0],
-        bridged_samples=bridged[1],
+        valid=valid,
+        noise_std=dec.noise_std,
+        floor=_floor(dec, f_lo, f_hi, amplitude[valid]),
+        n_nan=dec.n_nan,
+        n_holes=dec.n_holes,
+        minimum=dec.minimum,
+        maximum=dec.maximum,
+        bridged_holes=dec.bridged_holes,
+        bridged_samples=dec.bridged_samples,
     )
+
+
+ENVELOPE_P10 = 0.66  # the 10th percentile of the envelope of noise alone, in its std (white 0.68, AR(1) 0.64)
+
+
+def _floor(dec: Decimated, f_lo: float, f_hi: float, amplitude: np.ndarray) -> float:
+    """The envelope's noise scale: the std of the band-passed noise. The white noise measured
+    above a quarter of the rate underestimates coloured noise; the noise's own spectrum
+    (``Decimated.noise_spectrum``) is right unless the signal fills the band (a hold's step is
+    broadband), and the envelope's 10th percentile is right unless the oscillation never
+    stops: the smaller of those two, and never below the white noise."""
+    grid = np.linspace(0, dec.sample_rate_hz / 2, 4096)
+    frac = float(np.trapezoid(_band_gain(grid, f_lo, f_hi) ** 2, grid) / (dec.sample_rate_hz / 2))
+    white = (dec.noise_std / math.sqrt(dec.q)) * math.sqrt(frac)
+    quiet = float(np.percentile(amplitude, 10)) / ENVELOPE_P10 if amplitude.size >= 20 else math.inf
+    return max(white, min(dec.band_noise_std(f_lo, f_hi), quiet))
+
+
+def _analytic_blocks(stream, margin: int, block: int, fs: float, f_lo: float, f_hi: float, D: int):
+    """(band-passed analytic signal at every D-th sample, bad) of a stream of (samples, bad)
+    chunks, in blocks of ``block`` samples, each transformed with ``margin`` samples of context
+    on both sides (at the ends of the stream, the stream mirrored: no step to ring)."""
+    buf = np.empty(0)
+    bad = np.empty(0, dtype=bool)
+    offset = 0  # stream index of buf[0]
+    done = 0  # stream index up to which output was emitted
+    for y, b in stream:
+        buf = np.concatenate([buf, y]) if buf.size else y
+        bad = np.concatenate([bad, b]) if bad.size else b
+        while offset + buf.size >= done + block + margin:
+            lo = max(done - margin, offset)
+            x = buf[lo - offset: done + block + margin - offset]
+            x, left = _mirrored(x, margin - (done - lo), 0)
+            yield _analytic_band(x, left + done - lo, block, fs, f_lo, f_hi, D), bad[done - offset: done - offset + block]
+            done += block
+            cut = done - margin - offset
+            if cut > 0:
+                buf, bad = buf[cut:], bad[cut:]
+                offset += cut
+    if offset + buf.size > done:
+        lo = max(done - margin, offset)
+        x, left = _mirrored(buf[lo - offset:], margin - (done - lo), margin)
+        yield _analytic_band(x, left + done - lo, offset + buf.size - done, fs, f_lo, f_hi, D), bad[done - offset:]
+
+
+def _mirrored(x: np.ndarray, left: int, right: int) -> tuple[np.ndarray, int]:
+    """``x`` extended by its mirror image (about its end samples) by up to ``left`` and ``right``
+    samples; and how many were put in front."""
+    left, right = int(min(max(left, 0), x.size - 1)), int(min(max(right, 0), x.size - 1))
+    if left == right == 0:
+        return x, 0
+    return np.concatenate([x[left:0:-1], x, x[-2:-right - 2:-1] if right else x[:0]]), left
+
+
+def _band_gain(f: np.ndarray, f_lo: float, f_hi: float) -> np.ndarray:
+    return f**2 / np.sqrt(f**4 + f_lo**4) / np.sqrt(1.0 + (f / f_hi) ** 12)
+
+
+def _analytic_band(x: np.ndarray, keep_from: int, keep: int, fs: float, f_lo: float, f_hi: float,
+                   D: int) -> np.ndarray:
+    """The band-passed analytic signal of ``x`` at every D-th sample, for x[keep_from:keep_from + keep]."""
+    x = x - np.median(x)  # what is left of the rest offset is a small step at the padded ends
+    n = D * fast_length(-(-2 * x.size // D))
+    X = np.fft.rfft(x, n) * _band_gain(np.fft.rfftfreq(n, 1.0 / fs), f_lo, f_hi)
+    Z = np.zeros(n, dtype=complex)
+    half = n // 2
+    Z[1:half] = 2 * X[1:half]
+    Z[half] = X[half]
+    z = np.fft.ifft(Z.reshape(D, n // D).sum(axis=0)) / D if D > 1 else np.fft.ifft(Z)
+    a = keep_from // D
+    return z[a: a + -(-keep // D)]
 
 
 def bridge_short_holes(x: np.ndarray, longest: int = BRIDGE_MAX) -> tuple[np.ndarray, int, int]:
@@ -204,33 +420,6 @@ def _hold_fill(x: np.ndarray, bad: np.ndarray, last: float) -> np.ndarray:
     return np.where(idx >= 0, x[np.maximum(idx, 0)], last)
 
 
-def _analytic_blocks(stream: Iterable[tuple[np.ndarray, np.ndarray]], margin: int, block: int):
-    """Analytic signal of a stream in blocks of ``block`` samples, each transformed with
-    ``margin`` samples of context on both sides (fewer at the ends of the stream)."""
-    buf = np.empty(0)
-    bad = np.empty(0, dtype=bool)
-    offset = 0  # stream index of buf[0]
-    done = 0  # stream index up to which output was emitted
-    for y, b in stream:
-        buf = np.concatenate([buf, y])
-        bad = np.concatenate([bad, b])
-        while offset + buf.size >= done + block + margin:
-            lo = max(done - margin, offset)
-            z = analytic_signal(buf[lo - offset: done + block + margin - offset])
-            yield z[done - lo: done - lo + block], bad[done - offset: done - offset + block]
-            done += block
-            cut = done - margin - offset
-            if cut > 0:
-                buf, bad = buf[cut:], bad[cut:]
-                offset += cut
-    if offset + buf.size > done:
-        lo = max(done - margin, offset)
-        z = analytic_signal(buf[lo - offset:])
-        yield z[done - lo:], bad[done - offset:]
-
-
-
-
 def find_segments(channel: Channel, events: Iterable = (), **envelope_options) -> tuple[Envelope, tuple[Segment, ...]]:
     """Envelope of ``channel`` and the segments found in it.
 
@@ -238,16 +427,15 @@ def find_segments(channel: Channel, events: Iterable = (), **envelope_options) -
     regions (a pluck's decay runs to the next pluck or to the noise floor). Without them,
     regions split where the envelope rises by a factor 3 or more.
     """
-    env = channel_envelope(channel, **envelope_options)
+    band = envelope_options.pop("band_hz", (0.3, 150.0))
+    f_hi = min(band[1], 0.4 * float(channel.sample_rate_hz))
+    dec = decimate(channel, f_hi, envelope_options.get("chunk", 1 << 18))
     # The high-pass that removes the rest offset answers a pluck's hold (a step) with a slow
-    # transient that beats with the oscillation for 1 / f_lo; once the oscillation's frequency
-    # is known, the envelope is made again with the high-pass a fifth of it.
-    band = envelope_options.get("band_hz", (0.3, 150.0))
-    loud = env.valid & (env.amplitude > ON * env.floor)
-    if loud.sum() >= 3:
-        f_dom = _weighted_median(env.frequency_hz[loud], env.amplitude[loud] ** 2)
-        if f_dom > 8 * band[0]:
-            env = channel_envelope(channel, **{**envelope_options, "band_hz": (f_dom / 5, band[1])})
+    # transient that beats with the oscillation for 1 / f_lo: it is set at a fifth of the
+    # oscillation's frequency, from the velocity's spectrum (``Decimated.dominant_hz``).
+    f_dom = dec.dominant_hz((band[0], f_hi))
+    f_lo = f_dom / 5 if math.isfinite(f_dom) and f_dom > 8 * band[0] else band[0]
+    env = channel_envelope(channel, band_hz=(f_lo, band[1]), decimated=dec, **envelope_options)
     spp = env.samples_per_point
     plucks = sorted(
         int((e.time_s - channel.t0_s) * channel.sample_rate_hz) // spp
@@ -258,7 +446,8 @@ def find_segments(channel: Channel, events: Iterable = (), **envelope_options) -
         if plucks:
             cuts, onset = _event_cuts(env.amplitude, a, b, plucks), "event"
         else:
-            cuts, onset = _rises(env.amplitude[a:b], a), "envelope"
+            f = _weighted_median(env.frequency_hz[a:b], env.amplitude[a:b] ** 2)
+            cuts, onset = _rises(env.amplitude[a:b], a, env.rate_hz / f if f > 0 else 1.0, env.rate_hz), "envelope"
         bounds = [a, *cuts, b]
         pieces += [(pa, pb, onset) for pa, pb in zip(bounds[:-1], bounds[1:]) if pb - pa >= 3]
     n = len(channel)
@@ -267,8 +456,8 @@ def find_segments(channel: Channel, events: Iterable = (), **envelope_options) -
         limit = pieces[k + 1][0] if k + 1 < len(pieces) else env.amplitude.size
         for s in _classify(env, pa, pb, onset):
             stop = s.stop
-            if s.regime == "decay" and s.stop == pb:  # the rest after a decay pins the offset
-                stop = min(limit, pb + 2 * (pb - s.start))
+            if s.regime == "decay" and s.stop == pb:  # the rest after a decay pins the offset and drift
+                stop = limit
             out.append(replace(s, start=min(s.start * spp, n), stop=min(stop * spp, n)))
     return env, tuple(out)
 
@@ -290,34 +479,36 @@ def _active_regions(env: Envelope, gap_s: float = 0.5) -> list[tuple[int, int]]:
     """Runs above OFF x floor that reach ON x floor; dips shorter than ``gap_s`` (where two modes
     beat) do not end a region, NaN holes do."""
     a = env.amplitude
-    above_off = a > OFF * env.floor
     gap = max(1, int(gap_s * env.rate_hz))
-    above_off = binary_closing(np.pad(above_off, gap), np.ones(gap + 1, dtype=bool))[gap:-gap]
+    above_off = (a > OFF * env.floor).copy()
+    r = runs(above_off)
+    for (_, stop), (start, _) in zip(r[:-1], r[1:]):  # close dips of at most ``gap`` points
+        if start - stop <= gap:
+            above_off[stop:start] = True
     above_off &= env.valid
     above_on = a > ON * env.floor
-    labels, n = label(above_off)
-    regions = []
-    for k in np.unique(labels[above_on & above_off]):
-        if k == 0:
-            continue
-        idx = np.flatnonzero(labels == k)
-        if idx.size >= 3:
-            regions.append((int(idx[0]), int(idx[-1]) + 1))
-    return regions
+    return [(a0, b0) for a0, b0 in runs(above_off) if b0 - a0 >= 3 and above_on[a0:b0].any()]
 
 
-def _rises(a: np.ndarray, offset: int) -> list[int]:
-    """Envelope indices where a new pluck starts: the trough before a peak that rises by a
-    factor of 3 or more above it, to at least a quarter of the largest amplitude before it
-    (smaller rises are modes beating)."""
-    peaks, _ = find_peaks(np.log(a), prominence=math.log(3.0))
-    cuts, previous = [], 0
-    for p in peaks:
-        trough = previous + int(np.argmin(a[previous:p])) if p > previous else p
-        if trough > 0 and a[p] >= 3 * a[trough] and a[p] >= 0.25 * a[:trough].max():
-            cuts.append(offset + trough)
-        previous = p
-    return cuts
+def _rises(a: np.ndarray, offset: int, period_points: float, rate_hz: float) -> list[int]:
+    """Envelope indices where a new pluck starts without an event: the lowest point of a run of
+    points after each of which the envelope rises by a factor of 3 or more within a rise window
+    (three periods and 0.3 s: a hand, not self-excitation) to at least half the largest
+    amplitude of the window before it (smaller rises are modes beating, or a step's transient
+    beating with the first swings)."""
+    w = int(max(3, 3 * period_points + 0.3 * rate_hz))
+    if a.size < 3:
+        return []
+    ahead = np.lib.stride_tricks.sliding_window_view(np.concatenate([a[1:], np.zeros(w)]), w).max(axis=1)
+    behind = np.lib.stride_tricks.sliding_window_view(np.concatenate([np.zeros(w), a[:-1]]), w).max(axis=1)
+    rising = (ahead >= 3 * a) & (ahead >= 0.5 * behind)
+    spans: list[list[int]] = []
+    for i, j in runs(rising):  # runs less than a rise window apart are one rise
+        if spans and i - spans[-1][1] <= w:
+            spans[-1][1] = j
+        else:
+            spans.append([i, j])
+    return [offset + i + int(np.argmin(a[i:j])) for i, j in spans if i > 0]
 
 
 def _classify(env: Envelope, pa: int, pb: int, onset: str) -> list[Segment]:
@@ -332,7 +523,10 @@ def _classify(env: Envelope, pa: int, pb: int, onset: str) -> list[Segment]:
     out = []
 
     def seg(i, j, regime, amplitude):
-        if (j - i) / env.rate_hz < period or amplitude < ON * env.floor:
+        # a heavily damped decay stands above the noise for less than a period (zeta 0.5: its
+        # amplitude falls 36-fold in one); the fit then uses the record up to the next piece
+        shortest = 0.5 * period if regime == "decay" else period
+        if (j - i) / env.rate_hz < shortest or amplitude < ON * env.floor:
             return  # a precursor of the next pluck or a dip between modes, not an oscillation
         slope, se = _log_slope(t[i:j], a[i:j])
         out.append(Segment(pa + i, pa + j, regime, float(amplitude), slope, se, f, onset))
@@ -353,7 +547,10 @@ def _classify(env: Envelope, pa: int, pb: int, onset: str) -> list[Segment]:
         return out
     slope, _ = _log_slope(t[reach:], a[reach:]) if a.size - reach >= 3 else (0.0, 0.0)
     change = slope * (t[-1] - t[reach])
-    if change < -math.log(1.1):
+    # a decay that settles into a limit cycle falls fast and then stays: the envelope's later
+    # half well below the peak is a decay too (its model holds the limit cycle)
+    settles = a.size - reach >= 6 and np.median(a[(reach + a.size) // 2:]) < a[reach:last + 1].max() / 1.5
+    if change < -math.log(1.1) or settles:
         # the release is the envelope's peak (a hold before it is a lower plateau)
         peak = reach + int(np.argmax(a[reach:last + 1]))
         seg(peak, a.size, "decay", a[peak])
@@ -437,17 +634,30 @@ def release_index(y: np.ndarray, around: int, period: float, noise: float) -> in
 
 def release_changepoint(y: np.ndarray, lo: int, hi: int, free: np.ndarray, noise: float) -> int:
     """The release in ``y[lo:hi]``: ``free`` is a free-decay model of ``y[lo:hi]`` fitted after
-    the release and extrapolated back; every sample from the release on is explained by it,
-    every sample before (a hold, a hand, the rest before a tap) is not and costs (2 noise)^2.
-    The release is the index that minimises that cost plus the squared residuals after it (a
-    change point, by cumulative sums). A hold-release has zero velocity there, so the hold's
-    last samples are within the noise of the decay, and are kept with it: the first swing
-    belongs to the decay."""
+    the release and extrapolated back. Every sample from the release r on is explained by it;
+    every sample before is explained by the hold, the constant free[r] where the piston was let
+    go (its position is continuous), or by nothing (a hand moving it, the rest before a tap), at
+    a cost of (2 noise)^2: each costs min((y - free[r])^2, (2 noise)^2). The release is the r
+    that minimises that cost plus the squared residuals after it (a change point). A release
+    from rest has zero velocity, so the hold's last samples are within the noise of the decay
+    and are kept with it: the first swing belongs to the decay."""
     seg = y[lo:hi]
     m = seg.size
     if m < 2:
         return lo
-    r2 = (seg - free[:m]) ** 2
+    f = free[:m]
+    r2 = (seg - f) ** 2
     tail = np.concatenate([np.cumsum(r2[::-1])[::-1], [0.0]])  # tail[k] = sum of r2[k:]
-    cost = 4 * noise**2 * np.arange(m + 1) + tail
-    return lo + int(np.argmin(cost[:m]))
+    cap = 4 * noise**2
+    step = max(1, m // 512)  # the hold's cost on a grid of candidates (m^2 / step^2 work), refined below
+    cands = np.arange(0, m, step)
+    held = np.minimum((seg[None, :] - f[cands, None]) ** 2, cap)
+    mask = np.arange(m)[None, :] < cands[:, None]
+    before_c = np.sum(held * mask, axis=1)
+    best = int(cands[np.argmin(before_c + tail[cands])])
+    if step > 1:
+        fine = np.arange(max(0, best - step), min(m, best + step + 1))
+        held = np.minimum((seg[None, :] - f[fine, None]) ** 2, cap)
+        before_f = np.sum(held * (np.arange(m)[None, :] < fine[:, None]), axis=1)
+        best = int(fine[np.argmin(before_f + tail[fine])])
+    return lo + best

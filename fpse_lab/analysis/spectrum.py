@@ -30,12 +30,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.fft import next_fast_len
-from scipy.linalg import eigh, hankel
-from scipy.signal import hilbert
-
 from fpse_lab.analysis.crb import cramer_rao_bound
 from fpse_lab.analysis.decay import DampedSinusoid
+from fpse_lab.analysis.dsp import analytic_signal  # noqa: F401  (re-exported: spectrum.analytic_signal)
 from fpse_lab.analysis.modal import ModeEstimate, NotIdentifiable
 
 
@@ -54,13 +51,6 @@ def noise_std(x: np.ndarray, signal_hz: float = 0.0, sample_rate_hz: float = 1.0
     if band.sum() < 4:
         raise NotIdentifiable("no band above the signal to measure the noise in")
     return float(math.sqrt(np.median(P[band]) / math.log(2)))
-
-
-def analytic_signal(x: np.ndarray) -> np.ndarray:
-    """x + i H[x] by FFT (scipy.signal.hilbert), zero-padded to twice the length so that the
-    transform's periodic wrap-around does not fold one end of the record onto the other."""
-    x = np.asarray(x, dtype=float)
-    return hilbert(x, next_fast_len(2 * x.size))[: x.size]
 
 
 def noise_std_rel_error(n: int) -> float:
@@ -199,11 +189,12 @@ def matrix_pencil(x: np.ndarray, sample_rate_hz: float, noise: float, fd_hint_hz
     L = N // 3
     if L < 2 * max_modes + 2:
         raise NotIdentifiable(f"{N} samples are too few for the matrix pencil")
-    Y = hankel(y[: N - L], y[N - L - 1:])  # (N-L) x (L+1)
+    Y = np.lib.stride_tricks.sliding_window_view(y, L + 1)  # (N-L) x (L+1) Hankel matrix
     # right singular vectors and singular values of Y from the eigenvectors of Y^T Y: only the
     # largest 2 max_modes + 2 are needed
     top = min(L + 1, 2 * max_modes + 2)
-    eigval, eigvec = eigh(Y.T @ Y, subset_by_index=[L + 1 - top, L], driver="evr")
+    eigval, eigvec = np.linalg.eigh(Y.T @ Y)
+    eigval, eigvec = eigval[L + 1 - top:], eigvec[:, L + 1 - top:]
     s = np.sqrt(np.clip(eigval[::-1], 0, None))
     threshold = 1.5 * sig * (math.sqrt(N - L) + math.sqrt(L + 1))
     if order is None:

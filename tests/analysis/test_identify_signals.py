@@ -83,12 +83,10 @@ def test_drift_is_found_and_reported(rng):
     x, _ = _pluck(rng, 0.05, 5.6, 40, drift=0.05, duration=4.0)
     d = _decay(x)["decay"]
     assert d["baseline"]["order"] >= 1
-    assert d["baseline"]["change"] == pytest.approx(0.05, abs=0.01)
+    assert d["baseline"]["drift_per_s"] == pytest.approx(0.05 / 4.0, rel=0.1)
     assert abs(d["zeta"] - 0.05) < 4 * d["zeta_stderr"]
 
 
-@pytest.mark.xfail(strict=True, reason="issue 10 miss: at zeta 0.21 the limit cycle is often taken as a second "
-                                      "damped mode (docs/identify.md, the misses)")
 def test_decay_into_a_limit_cycle(rng):
     """A decay that settles into a 10 % limit cycle: a decay row with the true damping, a
     limit_cycle row with the cycle's amplitude and frequency, regime decay_to_limit_cycle."""

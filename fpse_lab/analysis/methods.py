@@ -8,9 +8,9 @@ about SAMPLES_PER_PERIOD samples per period (frequency and damping unchanged, se
    pencil;
 2. **model** (``_select_model``): in rounds, until nothing changes (usually one or two):
 
-   * the noise model (noise.py): an AR model of the fit's residual, with every candidate
-     component projected out first so that a limit cycle or a drift is not taken for coloured
-     noise (order by AIC, kept only when the Ljung-Box test says the residual is not white);
+   * the noise model (noise.py): an AR model of the fit's residual (order by AIC), with the
+     model's Jacobian and every candidate component projected out first so that a limit
+     cycle, a drift or a better fit is not taken for coloured noise;
    * one Gauss-Newton step under that noise model gives the whitened Jacobian J_w, the
      residual orthogonal to it and the generalised least-squares covariance;
    * every optional component in the model (the drift's top Legendre order, a sustained
@@ -93,6 +93,7 @@ class ComponentTest:
     threshold: float
     passed: bool
     round: int
+    calibration: float = 1.0  # the statistic is divided by it: the local noise over the noise model's
 
     @property
     def p_value(self) -> float:
@@ -102,7 +103,8 @@ class ComponentTest:
         from fpse_lab.jsonio import finite_or_none as f
         return {"component": self.component, "test": self.kind, "statistic": f(self.statistic), "dof": self.dof,
                 "frequencies_searched": f(self.searched), "threshold": f(self.threshold),
-                "p_value": f(self.p_value), "passed": self.passed, "round": self.round}
+                "p_value": f(self.p_value), "passed": self.passed, "round": self.round,
+                "local_noise_factor": f(self.calibration)}
 
 
 @dataclass(frozen=True)
@@ -316,10 +318,16 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
         start = (float(start.theta[2 * i]), float(start.theta[2 * i + 1]))
     starts = [start] if start is not None else []
     starts.append((_energy_decay_rate(y, fs, omega0), omega0))
+    # a decay that settles into a limit cycle: one mode alone would take the cycle (it holds
+    # more of the record's energy), so the first model holds both when the record's second
+    # half oscillates in the peak region (the tests drop the cycle again if it is not there)
+    w_tail = _tail_line(y, fs, region, noise) if limit_cycle else None
     for s in starts:
         if fit is not None:
             break
-        fit = _try(t, y, list(s), first, None, duration, region)
+        if w_tail is not None:
+            fit = _try(t, y, [*s, w_tail], replace(first, sustained=True), None, duration, region)
+        fit = fit or _try(t, y, list(s), first, None, duration, region)
     if fit is None:  # the pencil's modes as starts
         try:
             p = matrix_pencil(y, fs, noise, peak.freq_hz, max_modes=2)
@@ -331,11 +339,17 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
             pass
     if fit is None:
         raise NotIdentifiable("least squares: no start converged to an oscillating mode")
+    stray = _stray_cycle(t, y, fit, duration, region)
+    if stray is not fit:
+        fit = stray or _try(t, y, list(starts[-1]), first, None, duration, region)
+        if fit is None:
+            raise NotIdentifiable("least squares: no start converged to an oscillating mode")
     fitted = [_described(fit)]
     searched = {"damped mode": max(1.0, 3 * fs / 8 * duration)}
     tests: list[ComponentTest] = []
     failed: set = set()  # (structure, noise) that did not converge or left the peak region
     dropped: set = set()  # components dropped once are not added again (no cycling)
+    seen_noise: set = set()
     for rnd in range(1, MAX_ROUNDS + 1):
         band = lc_band(fit.mode(primary_mode(fit, duration, region)), region, duration)
         searched["limit cycle"] = max(1.0, (band[1] - band[0]) * duration)
@@ -346,16 +360,18 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
         tests = []
         drop = None
         for name, idx, dof, which in _optional_components(fit, region):
-            stat = step.wald(idx)
+            cal = _local_noise(step, t, fit.omega_lc()[0], nm) if name == "limit cycle" else 1.0
+            stat = step.wald(idx) / cal
             thr = chi2_isf(TEST_ALPHA / searched.get(name, 1.0), dof)
-            tests.append(ComponentTest(name, "wald", stat, dof, searched.get(name, 1.0), thr, stat > thr, rnd))
+            tests.append(ComponentTest(name, "wald", stat, dof, searched.get(name, 1.0), thr, stat > thr, rnd, cal))
             if stat <= thr and (drop is None or stat / thr < drop[2]):
                 drop = (name, which, stat / thr)
         passed = {}
         for c in cands:
-            stat = step.score(whiten(c.columns, nm))
+            cal = _local_noise(step, t, c.theta[0], nm) if c.name == "limit cycle" else 1.0
+            stat = step.score(whiten(c.columns, nm)) / cal
             thr = chi2_isf(TEST_ALPHA / searched.get(c.name, 1.0), c.dof)
-            tests.append(ComponentTest(c.name, "score", stat, c.dof, searched.get(c.name, 1.0), thr, stat > thr, rnd))
+            tests.append(ComponentTest(c.name, "score", stat, c.dof, searched.get(c.name, 1.0), thr, stat > thr, rnd, cal))
             if stat > thr:
                 passed[c.name] = (c, stat, math.log(searched.get(c.name, 1.0)) + chi2_logsf(stat, c.dof))
         st, theta = fit.structure, fit.theta
@@ -379,8 +395,9 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
             add = _preferred(passed)
             if add is not None:
                 st, theta = add.extend(st, theta, drop)
-        if st == fit.structure and _same_noise(nm, fit.noise, y.size):
-            break
+        if st == fit.structure and (_same_noise(nm, fit.noise, y.size) or nm.describe() in seen_noise):
+            break  # nothing changes, or only the noise model, back and forth
+        seen_noise.add(fit.noise.describe())
         if (st, nm.describe()) in failed:
             break
         new = new or _try(t, y, theta, st, nm, duration, region)
@@ -389,14 +406,27 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
             new = _try(t, y, fit.theta, fit.structure, nm, duration, region) if not _same_noise(nm, fit.noise, y.size) else None
         if new is None:
             break
-        band = lc_band(new.mode(primary_mode(new, duration, region)), region, duration)
-        if new.structure.sustained and not band[0] <= new.omega_lc()[0] / (2 * math.pi) <= band[1]:
-            failed.add((new.structure, nm.describe()))  # a limit cycle of the mode oscillates near it
+        stray = _stray_cycle(t, y, new, duration, region)
+        if stray is not new:
             dropped.add("limit cycle")
-            continue
+            new = stray
+        if new is None:
+            break
         fit = new
         fitted.append(_described(fit))
     return fit, fitted, tests
+
+
+def _local_noise(step: "_GaussNewton", t: np.ndarray, w: float, nm: NoiseModel) -> float:
+    """How much more noise the residual holds near angular frequency ``w`` than the noise model
+    says (at least 1): the mean score statistic of sinusoids 3 to 6 Fourier bins either side,
+    over its two degrees of freedom. A limit cycle's test divides by it, so that noise whose
+    colour the model missed (an AR model fitted to few samples) does not pass for a line."""
+    dw = 2 * math.pi / max(t[-1], 1e-12)
+    nyquist = math.pi * (t.size - 1) / max(t[-1], 1e-12)
+    stats = [step.score(whiten(np.column_stack([np.cos(v * t), np.sin(v * t)]), nm))
+             for k in (3, 4, 5, 6) for v in (w - k * dw, w + k * dw) if 0 < v < nyquist]
+    return max(1.0, float(np.mean(stats)) / 2) if stats else 1.0
 
 
 def _steady_mode(fit: StructuredFit, step: "_GaussNewton", region) -> int | None:
@@ -443,9 +473,18 @@ def _described(fit: StructuredFit) -> dict:
 
 
 def _energy_decay_rate(y: np.ndarray, fs: float, omega: float) -> float:
-    """A first decay rate: the energy of a damped mode falls as exp(-2 sigma t), so 63 % of it
-    lies before t = 1 / (2 sigma); at least 0.01 omega (0.01 x the frequency)."""
-    e = np.cumsum((y - np.median(y)) ** 2)
+    """A first decay rate from the first two periods: the energy of a damped mode falls as
+    exp(-2 sigma t), so sigma = ln(E_1 / E_2) / (2 T) (a limit cycle or drift that follows does
+    not dilute it, as it would over the whole record); at least 0.01 omega. A record shorter
+    than two periods: 63 % of the energy lies before t = 1 / (2 sigma)."""
+    x = (y - np.median(y)) ** 2
+    T = 2 * math.pi / omega
+    n = int(round(T * fs))
+    if n >= 2 and 2 * n <= x.size:
+        e1, e2 = float(np.sum(x[:n])), float(np.sum(x[n:2 * n]))
+        if e1 > 0 and e2 > 0:
+            return max(math.log(e1 / e2) / (2 * T), 0.01 * omega)
+    e = np.cumsum(x)
     if e[-1] <= 0:
         return 0.05 * omega
     t63 = (int(np.searchsorted(e, (1 - math.exp(-1)) * e[-1])) + 0.5) / fs
@@ -498,6 +537,37 @@ def _candidates(t, fit: StructuredFit, fs: float, region, max_modes: int, limit_
             out.append(_Candidate("damped mode", np.column_stack([e * np.cos(w * t), e * np.sin(w * t)]), 2,
                                   (sigma, w)))
     return out
+
+
+def _stray_cycle(t, y, fit: StructuredFit, duration: float, region) -> StructuredFit | None:
+    """``fit`` itself, unless its limit cycle oscillates outside the main mode's band
+    (``lc_band``: a limit cycle of the mode oscillates near its frequency): then the fit
+    without it (None if that fails)."""
+    st = fit.structure
+    if not st.sustained:
+        return fit
+    band = lc_band(fit.mode(primary_mode(fit, duration, region)), region, duration)
+    if band[0] <= fit.omega_lc()[0] / (2 * math.pi) <= band[1]:
+        return fit
+    return _try(t, y, fit.theta[:2 * st.n_modes], replace(st, sustained=False),
+                fit.noise if not fit.noise.white else None, duration, region)
+
+
+def _tail_line(y: np.ndarray, fs: float, region, noise: float) -> float | None:
+    """Angular frequency of a sinusoid in the record's second half, at its periodogram peak in
+    the peak region, if its amplitude there is five standard errors (white noise ``noise``) or
+    more; else None."""
+    tail = y[y.size // 2:]
+    if tail.size < 16:
+        return None
+    tail = tail - tail.mean()
+    w = _residual_line(tail, fs, region)
+    if w is None:
+        return None
+    t = np.arange(tail.size) / fs
+    C = np.column_stack([np.cos(w * t), np.sin(w * t)])
+    amp = float(np.hypot(*np.linalg.lstsq(C, tail, rcond=None)[0]))
+    return w if amp > 5 * noise * math.sqrt(2 / tail.size) else None
 
 
 def lc_band(main: ModeEstimate, region, duration: float) -> tuple[float, float]:

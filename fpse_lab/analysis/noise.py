@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-
 from functools import lru_cache
 
 import numpy as np
@@ -30,7 +29,6 @@ from fpse_lab.analysis.dsp import chi2_sf
 
 MAX_AR_ORDER = 6
 LJUNG_BOX_LAGS = 20
-WHITE_P_VALUE = 0.01  # Ljung-Box p-value below which residuals count as coloured
 
 
 @dataclass(frozen=True)
@@ -116,7 +114,7 @@ def fit_ar(residual: np.ndarray, n_params: int = 0, max_order: int = MAX_AR_ORDE
         return NoiseModel(math.sqrt(var0), math.sqrt(var0), (), p_white)
     aic = n * np.log(np.maximum(v, 1e-300)) + 2 * np.arange(max_order + 1)
     p = int(np.argmin(aic))
-    if p == 0 or p_white >= WHITE_P_VALUE:  # the residual is white: no reason to model colour
+    if p == 0:  # AIC prefers white noise
         return NoiseModel(math.sqrt(var0), math.sqrt(var0), (), p_white)
     phi = phis[p]
     if np.max(np.abs(np.roots(np.concatenate([[1.0], -phi])))) >= 0.999:

@@ -14,7 +14,7 @@ engine runs. The channel is read in chunks, never whole (``channel.read(start, s
 3. once the oscillation's frequency is known, the envelope is made again from the same block
    means with the high-pass at a fifth of it (a pluck's hold is a step whose slow transient
    would beat with the oscillation);
-4. regions above the floor (hysteresis 8 / 3 x floor) are split at pluck events, or without
+4. regions above the floor (hysteresis 6 / 3 x floor) are split at pluck events, or without
    events at rises of the envelope by a factor 3 or more within a few periods; each piece is
    classified from its log-envelope: a rise over several periods is 'growing', an amplitude
    that changes by less than 10 % is a 'limit_cycle', one that falls is a 'decay' (a long flat
@@ -39,7 +39,7 @@ from fpse_lab.analysis.dsp import chi2_isf, fast_length, runs
 from fpse_lab.analysis.modal import NotIdentifiable
 from fpse_lab.analysis.spectrum import noise_std
 
-ON, OFF = 8.0, 3.0  # envelope thresholds, multiples of the band-passed noise std
+ON, OFF = 6.0, 3.0  # envelope thresholds, multiples of the band-passed noise std (noise exceeds 6 with p = e^-18)
 NOISE_BLOCK = 4096  # raw samples per noise estimate
 BRIDGE_MAX = 8  # NaN holes of at most this many samples are bridged by linear interpolation
 
@@ -127,21 +127,6 @@ class Decimated:
         if f.size < 8:
             return math.inf
         return float(math.sqrt(np.mean(_band_gain(f, f_lo, f_hi) ** 2 * self.noise_spectrum())))
-
-    def dominant_hz(self, band_hz: tuple[float, float]) -> float:
-        """The weighted median frequency in ``band_hz`` of the velocity's periodogram (f^2 times
-        that of the block means) where it stands clear of the noise: a pluck's hold and the
-        probe's drift are slow and weigh little there, the oscillation does. NaN if nothing does."""
-        var = (self.noise_std**2 / self.q) if math.isfinite(self.noise_std) else 0.0
-        f, P = self.spectrum_hz, self.spectrum
-        inside = (f >= band_hz[0]) & (f <= band_hz[1])
-        # a bin of the mean of B periodograms of white noise is var chi2(2B) / 2B: clear of it
-        # means above what one bin in a hundred times the band's count would reach
-        level = var * chi2_isf(0.01 / max(int(inside.sum()), 1), 2 * self.blocks) / (2 * self.blocks)
-        sel = inside & (P > level)
-        if not sel.any():
-            return math.nan
-        return _weighted_median(f[sel], f[sel] ** 2 * (P[sel] - var))
 
 
 MAX_CACHED = 1 << 23  # block means kept in memory between the two passes; beyond, the channel is read again
@@ -363,6 +348,8 @@ def _mirrored(x: np.ndarray, left: int, right: int) -> tuple[np.ndarray, int]:
 
 
 def _band_gain(f: np.ndarray, f_lo: float, f_hi: float) -> np.ndarray:
+    """|H(f)| of the envelope's band-pass: the magnitudes of a Butterworth high-pass of order 2
+    at f_lo and of a low-pass of order 6 at f_hi (applied without phase)."""
     return f**2 / np.sqrt(f**4 + f_lo**4) / np.sqrt(1.0 + (f / f_hi) ** 12)
 
 
@@ -430,12 +417,18 @@ def find_segments(channel: Channel, events: Iterable = (), **envelope_options) -
     band = envelope_options.pop("band_hz", (0.3, 150.0))
     f_hi = min(band[1], 0.4 * float(channel.sample_rate_hz))
     dec = decimate(channel, f_hi, envelope_options.get("chunk", 1 << 18))
+    env = channel_envelope(channel, band_hz=(band[0], f_hi), decimated=dec, **envelope_options)
     # The high-pass that removes the rest offset answers a pluck's hold (a step) with a slow
-    # transient that beats with the oscillation for 1 / f_lo: it is set at a fifth of the
-    # oscillation's frequency, from the velocity's spectrum (``Decimated.dominant_hz``).
-    f_dom = dec.dominant_hz((band[0], f_hi))
-    f_lo = f_dom / 5 if math.isfinite(f_dom) and f_dom > 8 * band[0] else band[0]
-    env = channel_envelope(channel, band_hz=(f_lo, band[1]), decimated=dec, **envelope_options)
+    # transient that beats with the oscillation for 1 / f_lo; once the oscillation's frequency
+    # is known (the amplitude-weighted median of the loud points), the envelope is made again
+    # from the same block means with the high-pass at a fifth of it and the low-pass at eight
+    # times it (less noise in the band).
+    loud = env.valid & (env.amplitude > ON * env.floor)
+    if loud.sum() >= 3:
+        f_dom = _weighted_median(env.frequency_hz[loud], env.amplitude[loud] ** 2)
+        if f_dom > 8 * band[0]:
+            env = channel_envelope(channel, band_hz=(f_dom / 5, min(f_hi, 8 * f_dom)), decimated=dec,
+                                   **envelope_options)
     spp = env.samples_per_point
     plucks = sorted(
         int((e.time_s - channel.t0_s) * channel.sample_rate_hz) // spp
@@ -525,7 +518,7 @@ def _classify(env: Envelope, pa: int, pb: int, onset: str) -> list[Segment]:
     def seg(i, j, regime, amplitude):
         # a heavily damped decay stands above the noise for less than a period (zeta 0.5: its
         # amplitude falls 36-fold in one); the fit then uses the record up to the next piece
-        shortest = 0.5 * period if regime == "decay" else period
+        shortest = max(0.25 * period, 3 / env.rate_hz) if regime == "decay" else period
         if (j - i) / env.rate_hz < shortest or amplitude < ON * env.floor:
             return  # a precursor of the next pluck or a dip between modes, not an oscillation
         slope, se = _log_slope(t[i:j], a[i:j])
@@ -618,7 +611,7 @@ def release_index(y: np.ndarray, around: int, period: float, noise: float) -> in
     The largest excursion from the median within one period either side is the release (or the
     first swing after an impulse); a hold before the release is one long excursion at that
     level. The decay starts where the first excursion ends: it begins at the first sample within
-    eps of the maximum (eps = 2 %, or 5 noise std if larger) and lasts while the samples stay
+    eps of the maximum (eps = 2 %, or 5 noise std if larger, at most 25 %) and lasts while the samples stay
     within 3 eps (hysteresis, so that noise on a hold does not end it early), which is 0.35 rad
     of the swing after the release.
     """
@@ -626,7 +619,7 @@ def release_index(y: np.ndarray, around: int, period: float, noise: float) -> in
     hi = min(y.size, int(around + period) + 1)
     dev = np.abs(y[lo:hi] - np.median(y))
     top = dev.max()
-    eps = max(0.02, 5 * noise / top)
+    eps = min(max(0.02, 5 * noise / top), 0.25)  # at low SNR at most a quarter: the swing leaves it
     first = int(np.argmax(dev >= top * (1 - eps)))
     below = np.flatnonzero(dev[first:] < top * (1 - 3 * eps))
     return lo + first + (int(below[0]) if below.size else dev.size - first)

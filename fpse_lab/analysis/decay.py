@@ -285,7 +285,7 @@ STEP_TOL = 1e-6  # stop when a step moves theta by less than 1e-3 of its standar
 
 
 def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=None,
-                  max_nfev: int = MAX_NFEV) -> StructuredFit:
+                  max_nfev: int = MAX_NFEV, iterate: bool = True) -> StructuredFit:
     """Generalised least squares of structure ``st`` by variable projection (Golub & Pereyra,
     SIAM J. Numer. Anal. 10(2), 1973; Kaufman's Jacobian, BIT 15, 1975): for given nonlinear
     ``theta`` the linear coefficients are a linear least-squares solution, so only theta is
@@ -326,9 +326,9 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
     if cur is None:
         raise NotIdentifiable("least squares: the start is not finite")
     lam = 1e-3
-    converged = False
+    converged = not iterate
     with np.errstate(all="ignore"):
-        while nfev < max_nfev:
+        while iterate and nfev < max_nfev:
             terms, q, r, qty, ew, cost = cur
             beta = _triangular_solve(r, qty)
             Dw = whiten(terms.nonlinear_derivatives(beta), noise)
@@ -365,10 +365,12 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
     if not converged or not np.all(np.isfinite(theta)):
         raise NotIdentifiable(f"least squares did not converge in {max_nfev} evaluations")
     k = st.n_modes
+    flipped = np.any(theta[1:2 * k:2] < 0) or (st.sustained and theta[2 * k] < 0)
     theta[1:2 * k:2] = np.abs(theta[1:2 * k:2])  # omega -> -omega with b -> -b is the same signal
     if st.sustained:
         theta[2 * k] = abs(theta[2 * k])
-    cur = evaluate(theta)
+    if flipped:
+        cur = evaluate(theta)
     if cur is None:
         raise NotIdentifiable("least squares gave no finite amplitudes")
     terms, q, r, qty, ew, rss = cur

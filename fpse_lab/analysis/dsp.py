@@ -22,6 +22,7 @@ identification needs from them is small and is here, each checked against scipy 
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -48,7 +49,16 @@ def chi2_logsf(x: float, dof: float) -> float:
 
 
 def chi2_isf(p: float, dof: float) -> float:
-    """The x with chi2_sf(x, dof) = p (bisection on the monotone survival function)."""
+    """The x with chi2_sf(x, dof) = p (bisection on the monotone survival function; exact for
+    two degrees of freedom, where the survival function is exp(-x/2); p to 3 significant
+    digits, cached)."""
+    if dof == 2:
+        return -2.0 * math.log(p)
+    return _chi2_isf(float(f"{p:.3g}"), float(dof))
+
+
+@lru_cache(maxsize=1024)
+def _chi2_isf(p: float, dof: float) -> float:
     lo, hi = 0.0, max(10.0, 4.0 * dof)
     while chi2_sf(hi, dof) > p:
         hi *= 2

@@ -42,6 +42,7 @@ from fpse_lab.analysis.dsp import chi2_sf
 from fpse_lab.analysis.decay import Structure, fit_damped_sinusoids, fit_structure
 from fpse_lab.analysis.methods import (
     METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, decay_model, unaveraged,
+    with_secondary,
 )
 from fpse_lab.analysis.modal import NotIdentifiable
 from fpse_lab.analysis.modal import finite_or_none as _f
@@ -58,7 +59,8 @@ ENVELOPE_BAND_HZ = (0.3, 150.0)  # frequencies the segmentation looks for
 MIN_SAMPLES = 16
 MAX_DECAY_TIME_CONSTANTS = 10  # of the envelope: how long a decay record is read at most ...
 MAX_DECAY_PERIODS = 60  # ... or this many periods, whichever is longer
-RELEASE_PASSES = 4
+RELEASE_PASSES = 3
+RELEASE_TOLERANCE = 0.01  # of a period: where the release stops being looked for again
 
 
 class TooShort(NotIdentifiable):
@@ -346,12 +348,13 @@ def _identify_channel(name: str, ch: Channel, events: list, max_modes: int) -> d
         raise ChannelError(f"channel '{name}': no oscillation above the noise floor "
                            f"({env.noise_std:.3g} {ch.units} rms)")
     rows, decays, analyses, errors = [], [], [], []
+    previous = None  # the last decay's model: the first model of the next (plucks of one rig repeat)
     for seg in segments:
         row = _segment_row(seg, fs, ch.t0_s)
         extra = []
         try:
             if seg.regime == "decay":
-                parts = _analyze_decay_segment(ch, seg, env.noise_std, events, max_modes)
+                parts = _analyze_decay_segment(ch, seg, env.noise_std, events, max_modes, previous)
                 a, t0, release = min(parts, key=lambda p: p[0].chosen.zeta_stderr / abs(p[0].chosen.zeta))
                 row["decay"] = decay_dict(a, t0)
                 row["decay"]["release"] = release
@@ -359,7 +362,8 @@ def _identify_channel(name: str, ch: Channel, events: list, max_modes: int) -> d
                     row["start_s"], row["start_index"] = release["time_s"], release["index"]
                 row["clean_parts"] = len(parts)
                 decays.append(row)
-                analyses.append((row, a))
+                analyses.append((row, a, t0))
+                previous = a.fit or previous
                 extra = _limit_cycle_row(ch, seg, a, t0, row)
             else:
                 row.update(_oscillation(ch, seg))
@@ -368,6 +372,13 @@ def _identify_channel(name: str, ch: Channel, events: list, max_modes: int) -> d
             errors.append(str(exc))
         rows.append(row)
         rows += extra
+    if analyses:  # every method on the best-determined decay (the others' least squares held)
+        i_best = min(range(len(analyses)), key=lambda i: analyses[i][1].chosen.zeta_stderr / abs(analyses[i][1].chosen.zeta))
+        row, a, t0 = analyses[i_best]
+        full = with_secondary(a)
+        if full is not a:
+            row["decay"] = {**decay_dict(full, t0), "release": row["decay"]["release"]}
+            analyses[i_best] = (row, full, t0)
     rows = _drop_pluck_rises(rows)
     for i, r in enumerate(rows):
         r["index"] = i
@@ -378,7 +389,7 @@ def _identify_channel(name: str, ch: Channel, events: list, max_modes: int) -> d
         raise ChannelError(f"channel '{name}': no segment could be identified ({errors[0]})")
     decay = combine([r["decay"] for r in decays]) if decays else None
     if analyses:
-        best = min(analyses, key=lambda ra: ra[1].chosen.zeta_stderr / abs(ra[1].chosen.zeta))
+        best = analyses[i_best]
         spectrum = spectrum_dict(best[1], best[0]["index"])
         noise = best[1].noise.as_dict()
     else:
@@ -449,7 +460,7 @@ def _read_segment(ch: Channel, start: int, stop: int, f_hint_hz: float, skip: in
     f = f_hint_hz
     if clean.size >= 16:
         try:
-            peak = spectral_peak(clean, fs / q, noise_std(clean, 0.0, fs / q), min_hz=ENVELOPE_BAND_HZ[0])
+            peak = spectral_peak(clean, fs / q, noise_std(clean, 0.0, fs / q), min_hz=ENVELOPE_BAND_HZ[0], stderr=False)
             f = max(f, peak.freq_hz)
         except NotIdentifiable:
             pass
@@ -464,7 +475,8 @@ def _pluck_near(events: list, ch: Channel, lo: int, hi: int) -> int | None:
     return max(idx) if idx else None
 
 
-def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: list, max_modes: int):
+def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: list, max_modes: int,
+                           previous=None):
     """Find the release of one decay segment, split the decay from there at long NaN holes and
     analyse every clean part of at least one period. The segment is read once, in blocks of a
     few raw samples (``_read_segment``), at most MAX_DECAY_TIME_CONSTANTS envelope time
@@ -492,13 +504,13 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
     release = model = None
     if around is not None and safe - 2 * period <= around <= safe + period / 4:
         lo, hi = int(max(0, around - period / 4)), int(min(y.size, around + period / 4))
-        release, model = _release(y, filled, good, lo, hi, period, f, fs / q, noise, max_modes)
+        release, model = _release(y, filled, good, lo, hi, period, f, fs / q, noise, max_modes, previous)
         how = "pluck event, refined by the change point"
         if release >= hi - 1:  # the decay starts after the window: the event marks the grab
             release = model = None
     if release is None:
         lo, hi = int(max(0, safe - 1.25 * period)), safe
-        release, model = _release(y, filled, good, lo, hi, period, f, fs / q, noise, max_modes)
+        release, model = _release(y, filled, good, lo, hi, period, f, fs / q, noise, max_modes, previous)
         how = "change point of the signal" + (f" (the pluck event at {ch.t0_s + event / fs:.4g} s does not mark "
                                               f"the release: a grab?)" if event is not None else "")
     raw_release = start + release * q
@@ -507,7 +519,7 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
         if b - a < period:
             continue
         part = analyze_decay(y[release + a:release + b], fs / q, noise=noise, frequency_hz=f, max_modes=max_modes,
-                             model=model if a == 0 else None)
+                             model=model if a == 0 else None, secondary=False)
         t0 = ch.t0_s + (raw_release + a * q + (q - 1) / 2) / fs + part.time_offset_s
         info = {"index": int(raw_release + a * q), "time_s": _f(ch.t0_s + (raw_release + a * q) / fs),
                 "from": how if a == 0 else "end of a NaN hole",
@@ -519,45 +531,57 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
 
 
 def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: int, period: float, f_hz: float,
-             fs: float, noise: float, max_modes: int):
+             fs: float, noise: float, max_modes: int, previous=None):
     """The release in y[lo:hi] (blocks of a few raw samples at rate ``fs``), and the decay's model
-    from there (a ``methods.DecayModel``, or None to make it anew). The model (drift, limit
-    cycle, modes, noise) is fitted from ``hi`` on, after the release for sure, extrapolated back,
-    and the release is the change point between "not explained" and that model
-    (``segment.release_changepoint``); the model is fitted again from there (a warm start) and
-    the change point found again (from half a period before to a quarter after, inside the
-    first window) until it stays (RELEASE_PASSES at most)."""
-    def model_from(i, start=None):
+    from there (a ``methods.DecayModel``, or None to make it anew). The model (``decay_model``:
+    drift, limit cycle, modes, noise; its first model ``previous``, the last decay's, if given)
+    is selected on the record from ``hi`` on, after the release for sure, extrapolated back, and the release is the change point between "not
+    explained" and that model (``segment.release_changepoint``); the model's structure is fitted
+    again from there and the change point found again (from half a period before to a quarter
+    after, inside the first window) until it moves by less than RELEASE_TOLERANCE of a period
+    (RELEASE_PASSES at most); one round of the selection then checks the model on the record
+    from the release."""
+    def model_from(i, start=None, select=True, rounds=None):
         clean = _runs(good[i:])
         stop = i + clean[0][1] if clean and clean[0][0] == 0 else i
         if stop - i < max(8, period):
             return None
         try:
-            dm = decay_model(y[i:stop], fs, noise=noise, frequency_hz=f_hz, max_modes=max_modes, start=start)
+            dm = decay_model(y[i:stop], fs, noise=noise, frequency_hz=f_hz, max_modes=max_modes, start=start,
+                             select=select, rounds=rounds)
         except NotIdentifiable:
             return None
         return dm if dm.fit is not None else None
 
     if hi - lo < 3:
         return (hi if hi <= lo else lo), None
-    dm, at = model_from(hi), hi
+    dm, at = (previous is not None and model_from(hi, previous)) or model_from(hi), hi
     if dm is None:
         return hi, None
     lo0, hi0 = lo, hi
-    release = at
+    release, seen = at, {at}
     for _ in range(RELEASE_PASSES):
         k = dm.block
         t = (np.arange(lo, hi) - at - (k - 1) / 2) / fs  # the model's t = 0 is the centre of its first block
         resid = float(np.std(dm.fit.residual)) * math.sqrt(k)
         release = release_changepoint(filled, lo, hi, unaveraged(dm.fit, k, 1 / fs).predict(t), resid)
-        if abs(release - at) <= 1:
+        if abs(release - at) <= max(1.0, RELEASE_TOLERANCE * period):
             break
-        new = model_from(release, dm.fit)
+        back = release in seen  # two models that point at each other: the latest one's verdict
+        seen.add(release)
+        new = model_from(release, dm.fit, select=False)
         if new is None:
             break
         dm, at = new, release
+        if back:
+            break
         lo, hi = int(max(lo0, release - period / 2)), int(min(hi0, release + period / 4))
-    return at, dm
+    # the model's selection checked on the record from the release (one round: the first
+    # swing may show a weak second mode or a drift the shorter record did not)
+    try:
+        return at, decay_model(None, fs, max_modes=max_modes, start=dm, rounds=1)
+    except NotIdentifiable:
+        return at, dm
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:

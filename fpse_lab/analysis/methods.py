@@ -8,7 +8,7 @@ about SAMPLES_PER_PERIOD samples per period (frequency and damping unchanged, se
    pencil;
 2. **model** (``_select_model``): in rounds, until nothing changes (usually one or two):
 
-   * the noise model (noise.py): an AR model of the fit's residual (order by AIC), with the
+   * the noise model (noise.py): an AR model of the fit's residual (order by the BIC), with the
      model's Jacobian and every candidate component projected out first so that a limit
      cycle, a drift or a better fit is not taken for coloured noise;
    * one Gauss-Newton step under that noise model gives the whitened Jacobian J_w, the
@@ -22,9 +22,10 @@ about SAMPLES_PER_PERIOD samples per period (frequency and damping unchanged, se
      own amplitude, phase, damping and frequency can absorb does not count (a heavily damped
      decay that is over in a few periods looks like a drift, a limit cycle or a second mode
      there: only what the decay cannot explain is evidence for them). The threshold is the
-     chi-square quantile at TEST_ALPHA divided by the number of independent frequencies
-     searched (record length x width searched), so the false-alarm rate per test is
-     TEST_ALPHA whatever the sampling (block averaging changes neither statistic);
+     chi-square quantile at TEST_ALPHA (LIMIT_CYCLE_ALPHA for a limit cycle, which changes the
+     regime) divided by the number of independent frequencies searched (record length x width
+     searched), so the false-alarm rate per test is that whatever the sampling (block
+     averaging changes neither statistic);
    * a limit cycle is added before a further damped mode (it is the narrower hypothesis), at
      most one component is added and one dropped per round, and the model is refitted from
      the previous one (warm start) under the new noise model.
@@ -75,7 +76,9 @@ HONEST = ("least_squares", "matrix_pencil")  # errors from the model and the noi
 SAMPLES_PER_PERIOD = 24  # after block averaging (the variance grows by < 0.3 %)
 MAX_BASELINE_ORDER = 2
 DISAGREE_Z = 5.0  # combined standard errors beyond which two honest methods disagree
-TEST_ALPHA = 1e-3  # false-alarm probability of each test that adds or keeps a component
+TEST_ALPHA = 1e-3  # false-alarm probability of each test that adds or keeps a component ...
+LIMIT_CYCLE_ALPHA = 1e-5  # ... but a limit cycle, which changes the regime: over a run of a hundred
+                          # plucks and several tests each, none should appear from noise
 MAX_ROUNDS = 5
 
 
@@ -131,6 +134,9 @@ class DecayAnalysis:
     candidates: tuple[dict, ...] = ()  # every model fitted: structure, noise, BIC
     block: int = 1  # raw samples per sample of the analysed record
     tests: tuple[ComponentTest, ...] = ()
+    model: "DecayModel | None" = None  # the record and its model, for ``with_secondary``
+    secondary: bool = True  # whether the methods other than least squares ran
+    max_modes: int = 3
 
     @property
     def raw_fit(self) -> StructuredFit | None:
@@ -189,44 +195,80 @@ class DecayModel:
 
 def decay_model(x: np.ndarray, sample_rate_hz: float, *, noise: float | None = None,
                 frequency_hz: float | None = None, max_modes: int = 3, limit_cycle: bool = True,
-                start: tuple[float, float] | StructuredFit | None = None) -> DecayModel:
+                start: "tuple[float, float] | StructuredFit | DecayModel | None" = None, select: bool = True,
+                rounds: int | None = None) -> DecayModel:
     """The model of the NaN-free free decay ``x`` (see the module docstring, steps 1-3), on
     ``x`` block-averaged to about SAMPLES_PER_PERIOD samples per period. ``start``: a first
     estimate (sigma [1/s], omega_d [rad/s]) of the main mode, or a fit of another record of the
-    same decay (its structure and nonlinear parameters are the first model then).
+    same decay (its structure, nonlinear parameters and noise model are the first model then;
+    with ``select`` False, the only one: the structure is refitted to this record, no more), or
+    the ``DecayModel`` of this very record (``x`` is then not read again: its selection goes on).
+    ``rounds`` limits the rounds of the selection (0: the first model only; default MAX_ROUNDS).
     Raises NotIdentifiable if not even a spectral peak can be found."""
+    if isinstance(start, DecayModel):  # a model of this very record: its selection goes on
+        dm = start
+        y, fs, k, noise, peak, region = dm.y, dm.sample_rate_hz, dm.block, dm.noise_guess, dm.peak, dm.peak_region_hz
+        t = np.arange(y.size) / fs
+        fit, fitted, tests = _select_model(t, y, fs, peak, region, noise, max_modes, limit_cycle, dm.fit,
+                                           MAX_ROUNDS if rounds is None else rounds, fitted=dm.fit)
+        return DecayModel(y, fs, k, noise, peak, region, fit, dm.fitted + tuple(fitted[1:]), tuple(tests))
     x = np.asarray(x, dtype=float)
     if noise is None or not math.isfinite(noise) or noise <= 0:
         noise = noise_std(x, 0.0, sample_rate_hz)
     if frequency_hz is None:
-        frequency_hz = spectral_peak(x, sample_rate_hz, noise).freq_hz
+        frequency_hz = spectral_peak(x, sample_rate_hz, noise, stderr=False).freq_hz
     k = averaging_block(sample_rate_hz, frequency_hz)
     y, fs, noise = block_means(x, k), sample_rate_hz / k, noise / math.sqrt(k)
     peak = spectral_peak(y, fs, noise)
     region = peak_region(y, fs, peak)
     t = np.arange(y.size) / fs
+    if not select and isinstance(start, StructuredFit):
+        fit = _try(t, y, start.theta, start.structure, None if start.noise.white else start.noise, t[-1], region)
+        if fit is None:
+            return DecayModel(y, fs, k, noise, peak, region, None, error="least squares: the refit did not converge")
+        return DecayModel(y, fs, k, noise, peak, region, fit, (_described(fit),))
     try:
-        fit, fitted, tests = _select_model(t, y, fs, peak, region, noise, max_modes, limit_cycle, start)
+        fit, fitted, tests = _select_model(t, y, fs, peak, region, noise, max_modes, limit_cycle, start,
+                                           MAX_ROUNDS if rounds is None else rounds)
     except NotIdentifiable as exc:
         return DecayModel(y, fs, k, noise, peak, region, None, error=str(exc))
     return DecayModel(y, fs, k, noise, peak, region, fit, tuple(fitted), tuple(tests))
 
 
+SECONDARY = ("matrix_pencil", "log_decrement", "hilbert", "half_power")
+NOT_RUN = ("not run: least squares converged and lies in the spectral peak; the other methods run on the "
+           "channel's best-determined decay, or where least squares does not hold")
+
+
 def analyze_decay(x: np.ndarray, sample_rate_hz: float, *, noise: float | None = None,
                   frequency_hz: float | None = None, max_modes: int = 3,
                   limit_cycle: bool = True, start: tuple[float, float] | StructuredFit | None = None,
-                  model: DecayModel | None = None) -> DecayAnalysis:
+                  model: DecayModel | None = None, secondary: bool = True) -> DecayAnalysis:
     """All methods on one NaN-free free decay ``x`` that starts at the release, and the choice.
 
     ``noise`` is a first guess of the white-noise std of ``x`` (it sets thresholds only; the
     noise model comes from the residuals); ``frequency_hz`` a rough damped frequency (default:
     the spectral peak); ``start`` a first estimate of the model (see ``decay_model``), ``model``
     the model of this very record if it was made already. ``limit_cycle`` allows a sustained
-    oscillation in the model. Raises NotIdentifiable if not even a spectral peak can be found.
+    oscillation in the model. ``secondary`` False runs the methods other than least squares
+    only if least squares is not chosen (``with_secondary`` adds them later).
+    Raises NotIdentifiable if not even a spectral peak can be found.
     """
     dm = model if model is not None else decay_model(
         x, sample_rate_hz, noise=noise, frequency_hz=frequency_hz, max_modes=max_modes, limit_cycle=limit_cycle,
         start=start)
+    a = _analysis(dm, max_modes, secondary)
+    if not secondary and a.method != "least_squares":
+        a = _analysis(dm, max_modes, True)
+    return a
+
+
+def with_secondary(a: DecayAnalysis) -> DecayAnalysis:
+    """``a`` with every method run (see ``analyze_decay``'s ``secondary``)."""
+    return a if a.secondary or a.model is None else _analysis(a.model, a.max_modes, True)
+
+
+def _analysis(dm: DecayModel, max_modes: int, secondary: bool) -> DecayAnalysis:
     y, fs, fit, region, peak, k = dm.y, dm.sample_rate_hz, dm.fit, dm.peak_region_hz, dm.peak, dm.block
     errors: dict[str, str] = {"least_squares": dm.error} if dm.error else {}
 
@@ -239,24 +281,29 @@ def analyze_decay(x: np.ndarray, sample_rate_hz: float, *, noise: float | None =
 
     t = np.arange(y.size) / fs
     model_noise = fit.noise if fit is not None else white(dm.noise_guess)
-    pencil = attempt("matrix_pencil", _pencil, y, fs, model_noise, dm.noise_guess, peak.freq_hz, max_modes, fit, t)
-    if fit is not None:
-        main = fit.mode(primary_mode(fit, t[-1], region))
-        clean = y - _others(fit, t, region)
+    pencil = ld = bb = hp = None
+    secondary = secondary or fit is None
+    if secondary:
+        pencil = attempt("matrix_pencil", _pencil, y, fs, model_noise, dm.noise_guess, peak.freq_hz, max_modes, fit, t)
+        if fit is not None:
+            main = fit.mode(primary_mode(fit, t[-1], region))
+            clean = y - _others(fit, t, region)
+        else:
+            main, clean = None, y - np.median(y)
+        ld = attempt("log_decrement", log_decrement, clean, fs, model_noise.std, peak.freq_hz)
+        if main is not None and not (main.zeta < 0.2 and main.fd_hz * t[-1] >= 6):
+            errors["hilbert"] = (f"not run: FREEVIB needs six periods and zeta below 0.2 "
+                                 f"(zeta {main.zeta:.3g}, {main.fd_hz * t[-1]:.1f} periods)")
+        else:
+            bb = attempt("hilbert", freevib, clean - np.median(clean), fs, model_noise.std,
+                         main.fd_hz if main is not None else peak.freq_hz)
+        hp = attempt("half_power", half_power, clean, fs, model_noise.std)
     else:
-        main, clean = None, y - np.median(y)
-    ld = attempt("log_decrement", log_decrement, clean, fs, model_noise.std, peak.freq_hz)
-    bb = None
-    if main is not None and not (main.zeta < 0.2 and main.fd_hz * t[-1] >= 6):
-        errors["hilbert"] = (f"not run: FREEVIB needs six periods and zeta below 0.2 "
-                             f"(zeta {main.zeta:.3g}, {main.fd_hz * t[-1]:.1f} periods)")
-    else:
-        bb = attempt("hilbert", freevib, clean - np.median(clean), fs, model_noise.std,
-                     main.fd_hz if main is not None else peak.freq_hz)
-    hp = attempt("half_power", half_power, clean, fs, model_noise.std)
-    offset = (k - 1) / (2 * sample_rate_hz)
+        errors.update({name: NOT_RUN for name in SECONDARY})
+    offset = (k - 1) / (2 * fs * k)
     result = DecayAnalysis(fs, y.size, model_noise, offset, peak, region, fit, ld, bb, hp, pencil, errors,
-                           candidates=dm.fitted, block=k, tests=dm.tests)
+                           candidates=dm.fitted, block=k, tests=dm.tests, model=dm, secondary=secondary,
+                           max_modes=max_modes)
     method, reason, chosen, more = _choose(result)
     return replace(result, method=method, reason=reason, chosen=chosen, warnings=tuple(more))
 
@@ -304,14 +351,17 @@ def _in_region(m: ModeEstimate, region) -> bool:
 # --------------------------------------------------------------------------- model selection
 
 def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, limit_cycle: bool,
-                  start) -> tuple[StructuredFit, list[dict], list[ComponentTest]]:
+                  start, rounds: int = MAX_ROUNDS, fitted: StructuredFit | None = None,
+                  ) -> tuple[StructuredFit, list[dict], list[ComponentTest]]:
     """The model (see the module docstring), fitted under its noise model; the models fitted
-    and the tests of the last round."""
+    and the tests of the last round. ``fitted``: the first model, already fitted to this record."""
     duration = t[-1]
     omega0 = 2 * math.pi * peak.freq_hz
     first = Structure(1 if y.size > 40 else 0, 1, False)
-    fit = None
-    if isinstance(start, StructuredFit):
+    fit = fitted
+    if fit is not None:
+        start = None
+    elif isinstance(start, StructuredFit):
         fit = _try(t, y, start.theta, start.structure, start.noise if not start.noise.white else None,
                    duration, region)
         i = primary_mode(start, start.t_range[1] - start.t_range[0])
@@ -348,12 +398,13 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
     searched = {"damped mode": max(1.0, 3 * fs / 8 * duration)}
     tests: list[ComponentTest] = []
     failed: set = set()  # (structure, noise) that did not converge or left the peak region
-    dropped: set = set()  # components dropped once are not added again (no cycling)
+    dropped: dict = {}  # component -> noise model it was dropped under: not added again under it (no cycling)
     seen_noise: set = set()
-    for rnd in range(1, MAX_ROUNDS + 1):
+    for rnd in range(1, rounds + 1):
         band = lc_band(fit.mode(primary_mode(fit, duration, region)), region, duration)
         searched["limit cycle"] = max(1.0, (band[1] - band[0]) * duration)
-        cands = [c for c in _candidates(t, fit, fs, region, max_modes, limit_cycle, noise) if c.name not in dropped]
+        cands = [c for c in _candidates(t, fit, fs, region, max_modes, limit_cycle, noise)
+                 if dropped.get(c.name) != fit.noise.describe()]
         J = fit.terms(t).jacobian(fit.beta)
         nm = _noise_model(fit, J, cands)
         step = _GaussNewton(fit, J, nm)
@@ -362,15 +413,18 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
         for name, idx, dof, which in _optional_components(fit, region):
             cal = _local_noise(step, t, fit.omega_lc()[0], nm) if name == "limit cycle" else 1.0
             stat = step.wald(idx) / cal
-            thr = chi2_isf(TEST_ALPHA / searched.get(name, 1.0), dof)
+            thr = chi2_isf(_alpha(name) / searched.get(name, 1.0), dof)
             tests.append(ComponentTest(name, "wald", stat, dof, searched.get(name, 1.0), thr, stat > thr, rnd, cal))
             if stat <= thr and (drop is None or stat / thr < drop[2]):
                 drop = (name, which, stat / thr)
-        passed = {}
-        for c in cands:
+        passed, best = {}, {}
+        for c in cands:  # several starts of a damped mode: the one that explains most
             cal = _local_noise(step, t, c.theta[0], nm) if c.name == "limit cycle" else 1.0
             stat = step.score(whiten(c.columns, nm)) / cal
-            thr = chi2_isf(TEST_ALPHA / searched.get(c.name, 1.0), c.dof)
+            if c.name not in best or stat > best[c.name][1]:
+                best[c.name] = (c, stat, cal)
+        for name, (c, stat, cal) in best.items():
+            thr = chi2_isf(_alpha(c.name) / searched.get(c.name, 1.0), c.dof)
             tests.append(ComponentTest(c.name, "score", stat, c.dof, searched.get(c.name, 1.0), thr, stat > thr, rnd, cal))
             if stat > thr:
                 passed[c.name] = (c, stat, math.log(searched.get(c.name, 1.0)) + chi2_logsf(stat, c.dof))
@@ -385,7 +439,7 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
             drop, passed = None, {}
         if drop is not None:
             st, theta = _without(st, theta, drop[0], drop[1])
-            dropped.add(drop[0])
+            dropped[drop[0]] = nm.describe()
             if drop[0].endswith("drift"):  # not a drift order dropped and another added at once
                 passed = {k: v for k, v in passed.items() if not k.endswith("drift")}
         new = None
@@ -400,6 +454,8 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
         seen_noise.add(fit.noise.describe())
         if (st, nm.describe()) in failed:
             break
+        if new is None and st == fit.structure:  # the noise model alone: one Gauss-Newton step under it
+            new = _try(t, y, step.params[st.n_linear:], st, nm, duration, region, iterate=False)
         new = new or _try(t, y, theta, st, nm, duration, region)
         if new is None and st != fit.structure:
             failed.add((st, nm.describe()))
@@ -408,7 +464,7 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
             break
         stray = _stray_cycle(t, y, new, duration, region)
         if stray is not new:
-            dropped.add("limit cycle")
+            dropped["limit cycle"] = nm.describe()
             new = stray
         if new is None:
             break
@@ -457,6 +513,10 @@ def _line_or_mode(t, y, st, theta, passed: dict, nm: NoiseModel, duration, regio
     if mode is not None and (lc is None or (lc.whitened_rss - mode.whitened_rss) / s2 > chi2_isf(TEST_ALPHA, 1)):
         return fits["damped mode"]
     return fits["limit cycle"]
+
+
+def _alpha(component: str) -> float:
+    return LIMIT_CYCLE_ALPHA if component == "limit cycle" else TEST_ALPHA
 
 
 def _preferred(passed: dict) -> "_Candidate | None":
@@ -532,7 +592,7 @@ def _candidates(t, fit: StructuredFit, fs: float, region, max_modes: int, limit_
         poles = [complex(-fit.theta[2 * i], fit.theta[2 * i + 1]) for i in range(st.n_modes)]
         if st.sustained:
             poles.append(complex(0.0, fit.theta[2 * st.n_modes]))
-        for sigma, w in _distinct(_residual_modes(t, fit, fs, noise, main), poles)[:1]:
+        for sigma, w in _distinct(_residual_modes(t, fit, fs, noise, main), poles):
             e = np.exp(-sigma * t)
             out.append(_Candidate("damped mode", np.column_stack([e * np.cos(w * t), e * np.sin(w * t)]), 2,
                                   (sigma, w)))
@@ -554,20 +614,24 @@ def _stray_cycle(t, y, fit: StructuredFit, duration: float, region) -> Structure
 
 
 def _tail_line(y: np.ndarray, fs: float, region, noise: float) -> float | None:
-    """Angular frequency of a sinusoid in the record's second half, at its periodogram peak in
-    the peak region, if its amplitude there is five standard errors (white noise ``noise``) or
-    more; else None."""
+    """Angular frequency of a sustained sinusoid in the record's second half: at its periodogram
+    peak in the peak region, with an amplitude of five standard errors (white noise ``noise``)
+    or more in each of its two halves, the later at least 0.7 of the earlier (a mode that still
+    decays there, a displacer's, is not a limit cycle); else None."""
     tail = y[y.size // 2:]
-    if tail.size < 16:
+    if tail.size < 32:
         return None
     tail = tail - tail.mean()
     w = _residual_line(tail, fs, region)
     if w is None:
         return None
-    t = np.arange(tail.size) / fs
-    C = np.column_stack([np.cos(w * t), np.sin(w * t)])
-    amp = float(np.hypot(*np.linalg.lstsq(C, tail, rcond=None)[0]))
-    return w if amp > 5 * noise * math.sqrt(2 / tail.size) else None
+    amps = []
+    for part in (tail[: tail.size // 2], tail[tail.size // 2:]):
+        tp = np.arange(part.size) / fs
+        C = np.column_stack([np.cos(w * tp), np.sin(w * tp), np.ones(part.size)])
+        amps.append(float(np.hypot(*np.linalg.lstsq(C, part, rcond=None)[0][:2])))
+    enough = 5 * noise * math.sqrt(2 / (tail.size // 2))
+    return w if min(amps) > enough and amps[1] > 0.7 * amps[0] else None
 
 
 def lc_band(main: ModeEstimate, region, duration: float) -> tuple[float, float]:
@@ -676,21 +740,21 @@ def _without(st: Structure, theta: np.ndarray, name: str, which: int) -> tuple[S
 
 def _distinct(cands: list[tuple[float, float]], poles: list[complex]) -> list[tuple[float, float]]:
     """Starting (sigma, omega) pairs whose poles -sigma + i omega lie more than 5 % of their
-    magnitude from each other and from ``poles`` (a heavily damped decay and a limit cycle at
-    nearly its frequency are distinct: their decay rates differ)."""
+    magnitude from ``poles`` (a heavily damped decay and a limit cycle at nearly its frequency
+    are distinct: their decay rates differ)."""
     out: list[tuple[float, float]] = []
     for sig, w in cands:
         z = complex(-sig, w)
-        taken = list(poles) + [complex(-a, b) for a, b in out]
+        taken = list(poles)
         if w > 0 and all(abs(z - p) >= 0.05 * abs(z) for p in taken):
             out.append((sig, w))
     return out
 
 
-def _try(t, y, theta0, st: Structure, noise, duration, region=None) -> StructuredFit | None:
+def _try(t, y, theta0, st: Structure, noise, duration, region=None, iterate: bool = True) -> StructuredFit | None:
     """A fit whose main mode oscillates (``_oscillates``), or None."""
     try:
-        fit = fit_structure(t, y, theta0, st, noise)
+        fit = fit_structure(t, y, theta0, st, noise, iterate=iterate)
     except (NotIdentifiable, np.linalg.LinAlgError, ValueError):
         return None
     return fit if _oscillates(fit.mode(primary_mode(fit, duration, region)), duration) else None
@@ -730,22 +794,16 @@ def _others(fit: StructuredFit, t: np.ndarray, region=None) -> np.ndarray:
 
 
 def _residual_modes(t, fit: StructuredFit, fs: float, noise: float, main: ModeEstimate) -> list[tuple[float, float]]:
-    """Starts for one more mode from what the fit leaves: the residual's strongest matrix-pencil
-    mode (order 3: one mode and the offset, significant or not), then the residual's spectral
-    peak below fs / 8 with the main mode's damping ratio."""
-    residual = fit.residual
-    starts = []
+    """Starts for one more mode from what the fit leaves: the residual's spectral peak between
+    one cycle in the record and fs / 8, with a third, one and three times the main mode's decay rate scaled to that
+    frequency (at least one over the record's length); the score test picks among them."""
     try:
-        pencil = matrix_pencil(residual, fs, noise, main.fd_hz, max_modes=1, order=3, max_samples=200)
-        starts += [(m.mode.sigma_per_s, 2 * math.pi * m.mode.fd_hz) for m in pencil.modes]
-    except (NotIdentifiable, np.linalg.LinAlgError):
-        pass
-    try:
-        w = 2 * math.pi * spectral_peak(residual, fs, noise, max_hz=fs / 8).freq_hz
-        starts.append((abs(main.zeta) * w, w))
+        w = 2 * math.pi * spectral_peak(fit.residual, fs, noise, min_hz=1.0 / max(t[-1], 1e-12), max_hz=fs / 8,
+                                        stderr=False).freq_hz
     except NotIdentifiable:
-        pass
-    return starts
+        return []
+    sigma = max(abs(main.zeta) * w, 1.0 / max(t[-1], 1e-12))
+    return [(f * sigma, w) for f in (1 / 3, 1.0, 3.0)]
 
 
 def _pencil(y, fs, model_noise: NoiseModel, noise: float, fd_hint: float, max_modes: int,

@@ -7,7 +7,8 @@ Here the noise is modelled as a stationary AR(p) process,
 
     n_t = phi_1 n_{t-1} + ... + phi_p n_{t-p} + e_t,   e_t white with variance s_e^2,
 
-fitted to the residuals by Yule-Walker (Levinson-Durbin), the order chosen by AIC; then the
+fitted to the residuals by Yule-Walker (Levinson-Durbin), the order chosen by the Bayesian
+information criterion (AIC would model white noise as AR in a quarter of records); then the
 fit is repeated on *prewhitened* data and model (generalised least squares, Box & Jenkins,
 *Time Series Analysis*, ch. 9; the Cochrane-Orcutt / Prais-Winsten iteration, exact for the
 first p samples through the innovations of the Levinson-Durbin recursion), which is efficient
@@ -96,7 +97,7 @@ def levinson(gamma: np.ndarray, order: int) -> tuple[list[np.ndarray], np.ndarra
 
 
 def fit_ar(residual: np.ndarray, n_params: int = 0, max_order: int = MAX_AR_ORDER) -> NoiseModel:
-    """The AR model of ``residual`` (order 0..max_order by AIC, Yule-Walker), with the
+    """The AR model of ``residual`` (order 0..max_order by the BIC, Yule-Walker), with the
     Ljung-Box p-value of the residual itself. ``n_params`` is the number of parameters of the
     fit that made the residual (its degrees of freedom are n - n_params)."""
     r = np.asarray(residual, dtype=float)
@@ -112,9 +113,9 @@ def fit_ar(residual: np.ndarray, n_params: int = 0, max_order: int = MAX_AR_ORDE
         phis, v = levinson(gamma, max_order)
     except np.linalg.LinAlgError:
         return NoiseModel(math.sqrt(var0), math.sqrt(var0), (), p_white)
-    aic = n * np.log(np.maximum(v, 1e-300)) + 2 * np.arange(max_order + 1)
-    p = int(np.argmin(aic))
-    if p == 0:  # AIC prefers white noise
+    bic = n * np.log(np.maximum(v, 1e-300)) + math.log(n) * np.arange(max_order + 1)
+    p = int(np.argmin(bic))
+    if p == 0:  # the BIC prefers white noise
         return NoiseModel(math.sqrt(var0), math.sqrt(var0), (), p_white)
     phi = phis[p]
     if np.max(np.abs(np.roots(np.concatenate([[1.0], -phi])))) >= 0.999:

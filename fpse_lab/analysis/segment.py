@@ -642,15 +642,19 @@ def release_changepoint(y: np.ndarray, lo: int, hi: int, free: np.ndarray, noise
     r2 = (seg - f) ** 2
     tail = np.concatenate([np.cumsum(r2[::-1])[::-1], [0.0]])  # tail[k] = sum of r2[k:]
     cap = 4 * noise**2
-    step = max(1, m // 512)  # the hold's cost on a grid of candidates (m^2 / step^2 work), refined below
+    idx = np.arange(m)
+
+    def cost(cands):
+        held = np.minimum((seg[None, :] - f[cands, None]) ** 2, cap) * (idx[None, :] < cands[:, None])
+        return held.sum(axis=1) + tail[cands]
+
+    # coarse to fine: about 64 candidates, then 16 around the best at an eighth of the spacing, ...
+    step = max(1, m // 64)
     cands = np.arange(0, m, step)
-    held = np.minimum((seg[None, :] - f[cands, None]) ** 2, cap)
-    mask = np.arange(m)[None, :] < cands[:, None]
-    before_c = np.sum(held * mask, axis=1)
-    best = int(cands[np.argmin(before_c + tail[cands])])
-    if step > 1:
-        fine = np.arange(max(0, best - step), min(m, best + step + 1))
-        held = np.minimum((seg[None, :] - f[fine, None]) ** 2, cap)
-        before_f = np.sum(held * (np.arange(m)[None, :] < fine[:, None]), axis=1)
-        best = int(fine[np.argmin(before_f + tail[fine])])
+    best = int(cands[np.argmin(cost(cands))])
+    while step > 1:
+        lo_c, hi_c = max(0, best - step), min(m, best + step + 1)
+        step = max(1, step // 8)
+        cands = np.arange(lo_c, hi_c, step)
+        best = int(cands[np.argmin(cost(cands))])
     return lo + best

@@ -67,8 +67,9 @@ class Peak:
 
 
 def spectral_peak(x: np.ndarray, sample_rate_hz: float, noise: float, min_hz: float = 0.0,
-                  max_hz: float | None = None) -> Peak:
-    """Frequency of the strongest spectral line in [min_hz, max_hz] (Candan 2013), with its stderr."""
+                  max_hz: float | None = None, *, stderr: bool = True) -> Peak:
+    """Frequency of the strongest spectral line in [min_hz, max_hz] (Candan 2013), with its
+    stderr (NaN with ``stderr`` False: not computed)."""
     x = np.asarray(x, dtype=float)
     n = x.size
     X = np.fft.rfft(x - x.mean())
@@ -82,6 +83,9 @@ def spectral_peak(x: np.ndarray, sample_rate_hz: float, noise: float, min_hz: fl
     D = 2 * B - A - C
     r = (A - C) / D
     delta = corr * r.real
+    df = sample_rate_hz / n
+    if not stderr:
+        return Peak(freq_hz=(k + delta) * df, stderr_hz=math.nan, resolution_hz=df)
     # d delta / d x_n = corr * Re(sum_j dr/dX_j exp(-2 pi i j n / N)); the mean removal does not
     # change bins j >= 1, and bin 0 enters only for k = 1.
     grads = np.array([(2 * B - 2 * C), -2 * (A - C), (2 * A - 2 * B)]) / D**2

@@ -41,8 +41,8 @@ from fpse_lab.analysis.channel import Channel
 from fpse_lab.analysis.dsp import chi2_sf
 from fpse_lab.analysis.decay import Structure, fit_damped_sinusoids, fit_structure
 from fpse_lab.analysis.methods import (
-    METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, decay_model, unaveraged,
-    with_secondary,
+    METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, decay_model, refit_model,
+    unaveraged, with_secondary,
 )
 from fpse_lab.analysis.modal import NotIdentifiable
 from fpse_lab.analysis.modal import finite_or_none as _f
@@ -458,9 +458,10 @@ def _read_segment(ch: Channel, start: int, stop: int, f_hint_hz: float, skip: in
     rest = y[skip // q:]
     clean = rest[~np.isnan(rest)]
     f = f_hint_hz
-    if clean.size >= 16:
+    k = averaging_block(fs / q, 2 * f_hint_hz)  # the peak on block means, still 12 per period of f_hint
+    if clean.size >= 16 * k:
         try:
-            peak = spectral_peak(clean, fs / q, noise_std(clean, 0.0, fs / q), min_hz=ENVELOPE_BAND_HZ[0], stderr=False)
+            peak = spectral_peak(block_means(clean, k), fs / q / k, 1.0, min_hz=ENVELOPE_BAND_HZ[0], stderr=False)
             f = max(f, peak.freq_hz)
         except NotIdentifiable:
             pass
@@ -496,7 +497,7 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
     good = ~np.isnan(y)
     if not good.any():
         raise NotIdentifiable("no clean samples")
-    filled = np.where(good, y, np.nanmedian(y))
+    filled = y if good.all() else np.where(good, y, np.nanmedian(y))
     event = _pluck_near(events, ch, start, seg.start + int(period_raw))
     # after the release for sure: the end of the first swing, and not before the envelope's peak
     safe = int(min(y.size - 1, max(release_index(filled, lead / q, period, noise), lead / q) + period / 4))
@@ -534,21 +535,23 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
              fs: float, noise: float, max_modes: int, previous=None):
     """The release in y[lo:hi] (blocks of a few raw samples at rate ``fs``), and the decay's model
     from there (a ``methods.DecayModel``, or None to make it anew). The model (``decay_model``:
-    drift, limit cycle, modes, noise; its first model ``previous``, the last decay's, if given)
-    is selected on the record from ``hi`` on, after the release for sure, extrapolated back, and the release is the change point between "not
-    explained" and that model (``segment.release_changepoint``); the model's structure is fitted
-    again from there and the change point found again (from half a period before to a quarter
-    after, inside the first window) until it moves by less than RELEASE_TOLERANCE of a period
+    drift, limit cycle, modes, noise; its first model ``previous``, the last decay's, if given:
+    plucks of one rig repeat) is selected on the record from ``hi`` on, after the release for
+    sure, extrapolated back, and the release is the change point between "not explained" (or
+    the hold) and that model (``segment.release_changepoint``, with the model's prediction error
+    where it is extrapolated: ``_prediction_var``); the model's structure is fitted
+    again from there and the change point found again (from half a period before to a quarter after,
+    inside the first window) until it moves by less than RELEASE_TOLERANCE of a period
     (RELEASE_PASSES at most); one round of the selection then checks the model on the record
     from the release."""
-    def model_from(i, start=None, select=True, rounds=None):
+    def model_from(i, start=None, refit=False):
         clean = _runs(good[i:])
         stop = i + clean[0][1] if clean and clean[0][0] == 0 else i
         if stop - i < max(8, period):
             return None
         try:
-            dm = decay_model(y[i:stop], fs, noise=noise, frequency_hz=f_hz, max_modes=max_modes, start=start,
-                             select=select, rounds=rounds)
+            dm = refit_model(start, y[i:stop]) if refit else decay_model(
+                y[i:stop], fs, noise=noise, frequency_hz=f_hz, max_modes=max_modes, start=start)
         except NotIdentifiable:
             return None
         return dm if dm.fit is not None else None
@@ -559,29 +562,36 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
     if dm is None:
         return hi, None
     lo0, hi0 = lo, hi
-    release, seen = at, {at}
+    seen = {at}
     for _ in range(RELEASE_PASSES):
         k = dm.block
         t = (np.arange(lo, hi) - at - (k - 1) / 2) / fs  # the model's t = 0 is the centre of its first block
         resid = float(np.std(dm.fit.residual)) * math.sqrt(k)
-        release = release_changepoint(filled, lo, hi, unaveraged(dm.fit, k, 1 / fs).predict(t), resid)
+        model = unaveraged(dm.fit, k, 1 / fs)
+        release = release_changepoint(filled, lo, hi, model.predict(t), resid, _prediction_var(dm.fit, t) * k)
         if abs(release - at) <= max(1.0, RELEASE_TOLERANCE * period):
             break
         back = release in seen  # two models that point at each other: the latest one's verdict
         seen.add(release)
-        new = model_from(release, dm.fit, select=False)
+        new = model_from(release, dm, refit=True)
         if new is None:
             break
         dm, at = new, release
+        lo, hi = int(max(lo0, release - period / 2)), int(min(hi0, release + period / 4))
         if back:
             break
-        lo, hi = int(max(lo0, release - period / 2)), int(min(hi0, release + period / 4))
-    # the model's selection checked on the record from the release (one round: the first
-    # swing may show a weak second mode or a drift the shorter record did not)
-    try:
+    try:  # the model's selection checked on the record from the release (one round: the first
+        # swing may show a weak second mode or a drift the shorter record did not)
         return at, decay_model(None, fs, max_modes=max_modes, start=dm, rounds=1)
     except NotIdentifiable:
         return at, dm
+
+
+def _prediction_var(fit, t: np.ndarray) -> np.ndarray:
+    """Variance of the fit's prediction at times ``t`` from its parameters' covariance (first
+    order): what extrapolating it back from where it was fitted leaves uncertain."""
+    J = fit.terms(t).jacobian(fit.beta)
+    return np.maximum(np.einsum("ij,jk,ik->i", J, fit.cov, J), 0.0)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:

@@ -104,10 +104,9 @@ class ComponentTest:
 
     def as_dict(self) -> dict:
         from fpse_lab.jsonio import finite_or_none as f
-        return {"component": self.component, "test": self.kind, "statistic": f(self.statistic), "dof": self.dof,
-                "frequencies_searched": f(self.searched), "threshold": f(self.threshold),
-                "p_value": f(self.p_value), "passed": self.passed, "round": self.round,
-                "local_noise_factor": f(self.calibration)}
+        return {"component": self.component, "test": self.kind, "statistic": f(round(self.statistic, 2)),
+                "dof": self.dof, "threshold": f(round(self.threshold, 2)), "p_value": f(float(f"{self.p_value:.3g}")),
+                "passed": self.passed}
 
 
 @dataclass(frozen=True)
@@ -195,14 +194,14 @@ class DecayModel:
 
 def decay_model(x: np.ndarray, sample_rate_hz: float, *, noise: float | None = None,
                 frequency_hz: float | None = None, max_modes: int = 3, limit_cycle: bool = True,
-                start: "tuple[float, float] | StructuredFit | DecayModel | None" = None, select: bool = True,
+                start: "tuple[float, float] | StructuredFit | DecayModel | None" = None,
                 rounds: int | None = None) -> DecayModel:
     """The model of the NaN-free free decay ``x`` (see the module docstring, steps 1-3), on
     ``x`` block-averaged to about SAMPLES_PER_PERIOD samples per period. ``start``: a first
     estimate (sigma [1/s], omega_d [rad/s]) of the main mode, or a fit of another record of the
-    same decay (its structure, nonlinear parameters and noise model are the first model then;
-    with ``select`` False, the only one: the structure is refitted to this record, no more), or
-    the ``DecayModel`` of this very record (``x`` is then not read again: its selection goes on).
+    same decay (its structure, nonlinear parameters and noise model are the first model then),
+    or the ``DecayModel`` of this very record (``x`` is then not read again: its selection goes
+    on; ``refit_model`` fits a model to another record without selecting).
     ``rounds`` limits the rounds of the selection (0: the first model only; default MAX_ROUNDS).
     Raises NotIdentifiable if not even a spectral peak can be found."""
     if isinstance(start, DecayModel):  # a model of this very record: its selection goes on
@@ -219,14 +218,9 @@ def decay_model(x: np.ndarray, sample_rate_hz: float, *, noise: float | None = N
         frequency_hz = spectral_peak(x, sample_rate_hz, noise, stderr=False).freq_hz
     k = averaging_block(sample_rate_hz, frequency_hz)
     y, fs, noise = block_means(x, k), sample_rate_hz / k, noise / math.sqrt(k)
-    peak = spectral_peak(y, fs, noise)
+    peak = spectral_peak(y, fs, noise, stderr=False)  # its stderr where it is reported (``_analysis``)
     region = peak_region(y, fs, peak)
     t = np.arange(y.size) / fs
-    if not select and isinstance(start, StructuredFit):
-        fit = _try(t, y, start.theta, start.structure, None if start.noise.white else start.noise, t[-1], region)
-        if fit is None:
-            return DecayModel(y, fs, k, noise, peak, region, None, error="least squares: the refit did not converge")
-        return DecayModel(y, fs, k, noise, peak, region, fit, (_described(fit),))
     try:
         fit, fitted, tests = _select_model(t, y, fs, peak, region, noise, max_modes, limit_cycle, start,
                                            MAX_ROUNDS if rounds is None else rounds)
@@ -236,8 +230,22 @@ def decay_model(x: np.ndarray, sample_rate_hz: float, *, noise: float | None = N
 
 
 SECONDARY = ("matrix_pencil", "log_decrement", "hilbert", "half_power")
-NOT_RUN = ("not run: least squares converged and lies in the spectral peak; the other methods run on the "
-           "channel's best-determined decay, or where least squares does not hold")
+NOT_RUN = "not run: least squares held (the other methods run on the best-determined decay)"
+
+
+def refit_model(dm: DecayModel, x: np.ndarray) -> DecayModel:
+    """``dm``'s model fitted again to ``x``, another record of the same decay at the same rate
+    (the release found again): the same block averaging, spectral peak region, structure and
+    noise model; no selection. Its ``fit`` is None (and ``error`` says why) if it fails."""
+    k, fs, peak, region = dm.block, dm.sample_rate_hz, dm.peak, dm.peak_region_hz
+    y = block_means(np.asarray(x, dtype=float), k)
+    t = np.arange(y.size) / fs
+    start = dm.fit
+    fit = _try(t, y, start.theta, start.structure, None if start.noise.white else start.noise, t[-1], region) \
+        if start is not None and y.size > start.structure.n_params else None
+    if fit is None:
+        return DecayModel(y, fs, k, dm.noise_guess, peak, region, None, error="least squares: the refit did not converge")
+    return DecayModel(y, fs, k, dm.noise_guess, peak, region, fit, (_described(fit),))
 
 
 def analyze_decay(x: np.ndarray, sample_rate_hz: float, *, noise: float | None = None,
@@ -284,6 +292,7 @@ def _analysis(dm: DecayModel, max_modes: int, secondary: bool) -> DecayAnalysis:
     pencil = ld = bb = hp = None
     secondary = secondary or fit is None
     if secondary:
+        peak = spectral_peak(y, fs, dm.noise_guess)
         pencil = attempt("matrix_pencil", _pencil, y, fs, model_noise, dm.noise_guess, peak.freq_hz, max_modes, fit, t)
         if fit is not None:
             main = fit.mode(primary_mode(fit, t[-1], region))
@@ -371,7 +380,7 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
     # a decay that settles into a limit cycle: one mode alone would take the cycle (it holds
     # more of the record's energy), so the first model holds both when the record's second
     # half oscillates in the peak region (the tests drop the cycle again if it is not there)
-    w_tail = _tail_line(y, fs, region, noise) if limit_cycle else None
+    w_tail = _tail_line(y, fs, region, noise) if limit_cycle and fit is None else None
     for s in starts:
         if fit is not None:
             break
@@ -411,16 +420,21 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
         tests = []
         drop = None
         for name, idx, dof, which in _optional_components(fit, region):
-            cal = _local_noise(step, t, fit.omega_lc()[0], nm) if name == "limit cycle" else 1.0
-            stat = step.wald(idx) / cal
+            stat = step.wald(idx)
             thr = chi2_isf(_alpha(name) / searched.get(name, 1.0), dof)
+            cal = _local_noise(step, t, fit.omega_lc()[0], nm) if name == "limit cycle" and stat > thr else 1.0
+            stat /= cal
             tests.append(ComponentTest(name, "wald", stat, dof, searched.get(name, 1.0), thr, stat > thr, rnd, cal))
             if stat <= thr and (drop is None or stat / thr < drop[2]):
                 drop = (name, which, stat / thr)
         passed, best = {}, {}
         for c in cands:  # several starts of a damped mode: the one that explains most
-            cal = _local_noise(step, t, c.theta[0], nm) if c.name == "limit cycle" else 1.0
-            stat = step.score(whiten(c.columns, nm)) / cal
+            stat = step.score(whiten(c.columns, nm))
+            if c.name == "limit cycle" and stat > chi2_isf(_alpha(c.name) / searched.get(c.name, 1.0), c.dof):
+                cal = _local_noise(step, t, c.theta[0], nm)  # only where it can matter
+            else:
+                cal = 1.0
+            stat /= cal
             if c.name not in best or stat > best[c.name][1]:
                 best[c.name] = (c, stat, cal)
         for name, (c, stat, cal) in best.items():
@@ -659,8 +673,9 @@ def _noise_model(fit: StructuredFit, J: np.ndarray, cands: list[_Candidate]) -> 
     columns projected out (what a better fit of the model, a limit cycle, a drift or a mode the
     model does not hold yet would take is not coloured noise)."""
     C = np.hstack([J] + [c.columns for c in cands])
-    coef = np.linalg.lstsq(C, fit.residual, rcond=None)[0]
-    return fit_ar(fit.residual - C @ coef, C.shape[1])
+    q = np.linalg.qr(C)[0]
+    r = fit.residual
+    return fit_ar(r - q @ (q.T @ r), C.shape[1])
 
 
 def _same_noise(a: NoiseModel, b: NoiseModel, n: int) -> bool:
@@ -774,6 +789,14 @@ def primary_mode(fit: StructuredFit, duration: float, region=None) -> int:
     n = fit.structure.n_modes
     if n == 1:
         return 0
+    memo = fit.__dict__.setdefault("_primary", {})  # a fit is frozen: its main mode is computed once
+    key = (duration, region)
+    if key not in memo:
+        memo[key] = _primary(fit, n, duration, region)
+    return memo[key]
+
+
+def _primary(fit: StructuredFit, n: int, duration: float, region) -> int:
     modes = [fit.mode(i) for i in range(n)]
     ok = [_oscillates(m, duration) for m in modes]
     inside = [o and (region is None or _in_region(m, region)) for m, o in zip(modes, ok)]

@@ -625,7 +625,8 @@ def release_index(y: np.ndarray, around: int, period: float, noise: float) -> in
     return lo + first + (int(below[0]) if below.size else dev.size - first)
 
 
-def release_changepoint(y: np.ndarray, lo: int, hi: int, free: np.ndarray, noise: float) -> int:
+def release_changepoint(y: np.ndarray, lo: int, hi: int, free: np.ndarray, noise: float,
+                        free_var: np.ndarray | None = None) -> int:
     """The release in ``y[lo:hi]``: ``free`` is a free-decay model of ``y[lo:hi]`` fitted after
     the release and extrapolated back. Every sample from the release r on is explained by it;
     every sample before is explained by the hold, the constant free[r] where the piston was let
@@ -633,15 +634,22 @@ def release_changepoint(y: np.ndarray, lo: int, hi: int, free: np.ndarray, noise
     a cost of (2 noise)^2: each costs min((y - free[r])^2, (2 noise)^2). The release is the r
     that minimises that cost plus the squared residuals after it (a change point). A release
     from rest has zero velocity, so the hold's last samples are within the noise of the decay
-    and are kept with it: the first swing belongs to the decay."""
+    and are kept with it: the first swing belongs to the decay. ``free_var`` is the variance of
+    the model's prediction (its parameters' errors, extrapolated back): a sample after the
+    release then costs its -2 log-likelihood under N(free, noise^2 + free_var) (times noise^2),
+    so that a residual within the prediction's error is not taken for the hold, nor a hold the
+    far extrapolation cannot tell from the decay for the decay."""
     seg = y[lo:hi]
     m = seg.size
     if m < 2:
         return lo
     f = free[:m]
-    r2 = (seg - f) ** 2
-    tail = np.concatenate([np.cumsum(r2[::-1])[::-1], [0.0]])  # tail[k] = sum of r2[k:]
     cap = 4 * noise**2
+    r2 = (seg - f) ** 2
+    if free_var is not None:  # -2 log-likelihood of N(free, noise^2 + var), in units of noise^2
+        ratio = 1.0 + free_var[:m] / noise**2
+        r2 = noise**2 * (r2 / (noise**2 * ratio) + np.log(ratio))
+    tail = np.concatenate([np.cumsum(r2[::-1])[::-1], [0.0]])  # tail[k] = sum of r2[k:]
     idx = np.arange(m)
 
     def cost(cands):

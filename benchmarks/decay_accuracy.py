@@ -37,7 +37,13 @@ decay identify dropped at its start (median; negative: it included hold samples)
 goals: RMSE <= 1.2 sqrt(CRB) (40-60 dB) or <= 2 (20 dB), coverage 90-98 %, no error beyond
 5 stderr, regimes right in >= 99 %, fpse at least as accurate as each peer.
 
-    python benchmarks/decay_accuracy.py [--trials 100] [--jobs 2] [--quick] [--cells 'zeta=0.31,fn=5.6'] [--json out.json]
+    python benchmarks/decay_accuracy.py [--trials 100] [--jobs 2] [--quick] [--cells 'zeta=0.31,fn=5.6']
+        [--out DIR] [--report] [--json out.json]
+
+Each cell's records come from a seed of the cell itself (the same records whatever else runs).
+With ``--out DIR`` every finished cell is written to DIR at once and skipped on the next run:
+the full grid (54 000 trials) runs in chunks, e.g. ``nice python benchmarks/decay_accuracy.py
+--out grid/ --cells zeta=0.005`` and so on, and ``--out grid/ --report`` prints the table.
 """
 
 from __future__ import annotations
@@ -54,8 +60,10 @@ import json  # noqa: E402
 import math  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
+import zlib  # noqa: E402
 from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -218,21 +226,41 @@ def run_cell(args) -> dict:
     cell, trials, seed = args
     rng = np.random.default_rng(seed)
     rows = {e: [] for e in ESTIMATORS}
+    seconds = {e: 0.0 for e in ESTIMATORS}
     bounds = []
     started = time.perf_counter()
     for k in range(trials):
         rec = make_record(cell, rng)
         bounds.append((rec["bound"].zeta_stderr ** 2, rec["bound"].fn_stderr_hz ** 2))
-        try:
-            rows["fpse"].append(run_fpse(rec, with_event=k % 2 == 0))
-        except Exception as exc:  # noqa: BLE001 - a crash is counted, not hidden
-            rows["fpse"].append({"failed": f"{type(exc).__name__}: {exc}"})
-        rows["lmfit"].append(run_lmfit(rec))
-        rows["n4sid"].append(run_n4sid(rec, cell))
+        for e in ESTIMATORS:
+            t0 = time.perf_counter()
+            if e == "fpse":
+                try:
+                    row = run_fpse(rec, with_event=k % 2 == 0)
+                except Exception as exc:  # noqa: BLE001 - a crash is counted, not hidden
+                    row = {"failed": f"{type(exc).__name__}: {exc}"}
+            else:
+                row = run_lmfit(rec) if e == "lmfit" else run_n4sid(rec, cell)
+            seconds[e] += time.perf_counter() - t0
+            rows[e].append({**row, "trial": k})
     crb = np.sqrt(np.mean(bounds, axis=0))
     return {**cell, "trials": trials, "seconds": time.perf_counter() - started,
+            "seconds_per_trial": {e: v / max(trials, 1) for e, v in seconds.items()},
             "crb_zeta": float(crb[0]), "crb_fn": float(crb[1]),
-            "stats": {e: _stats(rows[e], cell, crb) for e in ESTIMATORS}}
+            "stats": {e: _stats(rows[e], cell, crb) for e in ESTIMATORS},
+            "bad_trials": _bad(rows["fpse"], cell)}
+
+
+def _bad(rows: list[dict], cell: dict, most: int = 10) -> list[dict]:
+    """The fpse trials that failed, gave the wrong regime or lie more than 5 stderr off (at most ``most``)."""
+    want = "decay_to_limit_cycle" if cell["lc"] else "decay"
+    out = []
+    for r in rows:
+        z = [abs(r[q] - cell[t]) / r[f"{q}_se"] for q, t in (("zeta", "zeta"), ("fn", "fn"))
+             if "failed" not in r and r.get(f"{q}_se")]
+        if "failed" in r or r.get("regime") != want or (z and max(z) > 5):
+            out.append({k: r.get(k) for k in ("trial", "zeta", "zeta_se", "fn", "fn_se", "regime", "failed", "discarded")})
+    return out[:most]
 
 
 def _stats(rows: list[dict], cell: dict, crb) -> dict:
@@ -339,6 +367,27 @@ def grid(quick: bool, only: str | None) -> list[dict]:
     return cells
 
 
+def cell_seed(cell: dict) -> int:
+    """A seed of the cell itself, so that a cell's records do not depend on which others run."""
+    return zlib.crc32(cell_key(cell).encode())
+
+
+def cell_file(out: Path, cell: dict) -> Path:
+    safe = "".join(ch if ch.isalnum() or ch in ".-" else "_" for ch in cell_key(cell))
+    return out / f"{safe}.json"
+
+
+def run_and_store(args) -> dict:
+    cell, trials, out = args
+    result = run_cell((cell, trials, cell_seed(cell)))
+    if out is not None:
+        path = cell_file(out, cell)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(result))
+        tmp.replace(path)  # a cell is either there whole or not at all: the run resumes
+    return result
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=100)
@@ -346,16 +395,30 @@ def main():
     ap.add_argument("--quick", action="store_true", help="zeta 0.05 and 0.31, 5.6 Hz, 20 and 40 dB only")
     ap.add_argument("--cells", help="only cells matching e.g. 'zeta=0.31,fn=5.6,noise=ar1'")
     ap.add_argument("--json", help="also write the numbers to this file")
+    ap.add_argument("--out", type=Path, help="one JSON file per cell in this folder; cells already there are "
+                                            "not run again (a long grid resumes where it stopped)")
+    ap.add_argument("--report", action="store_true", help="only print the table of the cells in --out")
     args = ap.parse_args()
     cells = grid(args.quick, args.cells)
-    jobs = [(c, args.trials, 1000 + i) for i, c in enumerate(cells)]
     started = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        results = list(pool.map(run_cell, jobs))
+    results, todo = [], cells
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        done = {c_key: json.loads(p.read_text()) for p in args.out.glob("*.json")
+                for c_key in [p.stem]}
+        results = [done[cell_file(args.out, c).stem] for c in cells if cell_file(args.out, c).stem in done]
+        todo = [] if args.report else [c for c in cells if cell_file(args.out, c).stem not in done]
+    if todo:
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            results += list(pool.map(run_and_store, [(c, args.trials, args.out) for c in todo]))
+    order = {cell_key(c): i for i, c in enumerate(cells)}
+    results.sort(key=lambda r: order.get(cell_key(r), 0))
     print_table(results)
     misses = goals(results)
     print()
-    print(f"{len(results)} cells x {args.trials} trials in {time.perf_counter() - started:.0f} s")
+    trials = sorted({r["trials"] for r in results})
+    print(f"{len(results)} cells x {'/'.join(map(str, trials))} trials; {len(todo)} run now in "
+          f"{time.perf_counter() - started:.0f} s")
     print("all goals met" if not misses else f"{len(misses)} goal line(s) not met:")
     for line in misses:
         print(line)

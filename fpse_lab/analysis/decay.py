@@ -386,6 +386,8 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
     else:
         cov, kind = rss / dof * bread, "gls"
     residual = y - terms.basis() @ beta
+    if noise.white:  # the white noise the fit found: its residual's std
+        noise = white(math.sqrt(rss / dof))
     return StructuredFit(st, beta, theta, cov, noise, residual, rss, int(n), int(nfev), kind, p_white,
                          t_range, ew, Jw)
 

@@ -41,8 +41,8 @@ from fpse_lab.analysis.channel import Channel
 from fpse_lab.analysis.dsp import chi2_sf
 from fpse_lab.analysis.decay import Structure, fit_damped_sinusoids, fit_structure
 from fpse_lab.analysis.methods import (
-    METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, decay_model, refit_model,
-    unaveraged, with_secondary,
+    METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, decay_model,
+    limit_cycle_significant, refit_model, unaveraged, with_secondary,
 )
 from fpse_lab.analysis.modal import NotIdentifiable
 from fpse_lab.analysis.modal import finite_or_none as _f
@@ -97,13 +97,24 @@ def decay_dict(a: DecayAnalysis, t0_s: float) -> dict:
         "snr_db": _f(20 * math.log10(amp / (math.sqrt(2) * a.noise.std))) if amp and a.noise.std > 0 else None,
         "model": fit.structure.describe() if fit else None,
         "baseline": _baseline_dict(a) if fit else None,
-        "limit_cycle": _limit_cycle_dict(a) if fit and fit.structure.sustained else None,
+        "limit_cycle": {**_limit_cycle_dict(a), "significant": limit_cycle_significant(a)}
+        if fit and fit.structure.sustained else None,
         "peak_region_hz": [_f(v) for v in a.peak_region_hz],
         "models_tried": [{"model": c["structure"], "noise": c["noise"], "bic": _f(c["bic"])} for c in a.candidates],
         "tests": [test.as_dict() for test in a.tests],
-        "warnings": list(a.warnings),
+        "warnings": list(a.warnings) + (
+            [f"a sustained oscillation of {out_lc['amplitude']:.3g} +- {out_lc['amplitude_stderr']:.2g} at "
+             f"{out_lc['frequency_hz']:.4g} Hz is in the model but too weak to call a limit cycle "
+             f"(p = {_lc_p(a):.2g}); the decay's errors include it"]
+            if (out_lc := (_limit_cycle_dict(a) if fit and fit.structure.sustained else None))
+            and not limit_cycle_significant(a) else []),
     }
     return out
+
+
+def _lc_p(a: DecayAnalysis) -> float:
+    tests = [t for t in a.tests if t.component == "limit cycle" and t.kind == "wald"]
+    return tests[-1].p_value if tests else math.nan
 
 
 def _baseline_dict(a: DecayAnalysis) -> dict:
@@ -458,10 +469,16 @@ def _read_segment(ch: Channel, start: int, stop: int, f_hint_hz: float, skip: in
     rest = y[skip // q:]
     clean = rest[~np.isnan(rest)]
     f = f_hint_hz
-    k = averaging_block(fs / q, 2 * f_hint_hz)  # the peak on block means, still 12 per period of f_hint
+    # the peak on block means at 8 per period of 25 Hz or of four times the hint (a heavily damped
+    # decay's envelope is mostly its hold's step, and its frequency low)
+    k = max(1, int(fs / q // (8 * max(25.0, 4 * f_hint_hz))))
     if clean.size >= 16 * k:
+        x = block_means(clean, k)
+        u = np.arange(x.size) - (x.size - 1) / 2
+        x = x - x.mean() - u * (float(u @ x) / float(u @ u))  # less its line: a drift is no peak
         try:
-            peak = spectral_peak(block_means(clean, k), fs / q / k, 1.0, min_hz=ENVELOPE_BAND_HZ[0], stderr=False)
+            peak = spectral_peak(x, fs / q / k, 1.0, min_hz=max(ENVELOPE_BAND_HZ[0], fs / q / x.size / k * 2),
+                                 stderr=False)
             f = max(f, peak.freq_hz)
         except NotIdentifiable:
             pass
@@ -606,7 +623,7 @@ def _limit_cycle_row(ch: Channel, seg: Segment, a: DecayAnalysis, t0: float, row
     sustained component's amplitude and frequency (and, over a window of at least five periods
     after the switch, its own growth rate)."""
     fit = a.raw_fit
-    if fit is None or not fit.structure.sustained:
+    if fit is None or not fit.structure.sustained or not limit_cycle_significant(a):
         return []
     main = a.primary
     amp0 = fit.amplitude(main)[0]
@@ -687,7 +704,8 @@ def _regime(rows: list[dict]) -> str:
     """The channel's regime: the one regime of its segments (``decay``, ``limit_cycle``,
     ``growing``), or the transition they show when that is one kind throughout
     (``decay_to_limit_cycle``, ``growth_to_limit_cycle``, ``limit_cycle_to_decay``, ...: plucks
-    on a running engine repeat it), else the regime covering the most time; ``none``."""
+    on a running engine repeat it; decays of which fewer than half settle into a limit cycle are
+    a ``decay``), else the regime covering the most time; ``none``."""
     seq = [r["regime"] for r in sorted(rows, key=lambda r: r["start_s"]) if "error" not in r]
     if not seq:
         return "none"
@@ -699,7 +717,9 @@ def _regime(rows: list[dict]) -> str:
         a, b = pairs.pop()
         return f"{TRANSITION_NAMES[a]}_to_{TRANSITION_NAMES[b]}"
     if pairs == {("decay", "limit_cycle"), ("limit_cycle", "decay")} and collapsed[0] == "decay":
-        return "decay_to_limit_cycle"  # plucks on a running engine: each decays back to the limit cycle
+        # plucks on a running engine, each decaying back to the limit cycle: if most of them do
+        n_decay, n_cycle = seq.count("decay"), seq.count("limit_cycle")
+        return "decay_to_limit_cycle" if 2 * n_cycle >= n_decay else "decay"
     total: dict[str, float] = {}
     for r in rows:
         if "error" not in r:

@@ -22,10 +22,10 @@ about SAMPLES_PER_PERIOD samples per period (frequency and damping unchanged, se
      own amplitude, phase, damping and frequency can absorb does not count (a heavily damped
      decay that is over in a few periods looks like a drift, a limit cycle or a second mode
      there: only what the decay cannot explain is evidence for them). The threshold is the
-     chi-square quantile at TEST_ALPHA (LIMIT_CYCLE_ALPHA for a limit cycle, which changes the
-     regime) divided by the number of independent frequencies searched (record length x width
-     searched), so the false-alarm rate per test is that whatever the sampling (block
-     averaging changes neither statistic);
+     chi-square quantile at TEST_ALPHA (LIMIT_CYCLE_MODEL_ALPHA for a limit cycle; the regime
+     calls it one only at LIMIT_CYCLE_ALPHA) divided by the number of independent frequencies
+     searched (record length x width searched), so the false-alarm rate per test is that
+     whatever the sampling (block averaging changes neither statistic);
    * a limit cycle is added before a further damped mode (it is the narrower hypothesis), at
      most one component is added and one dropped per round, and the model is refitted from
      the previous one (warm start) under the new noise model.
@@ -77,8 +77,11 @@ SAMPLES_PER_PERIOD = 24  # after block averaging (the variance grows by < 0.3 %)
 MAX_BASELINE_ORDER = 2
 DISAGREE_Z = 5.0  # combined standard errors beyond which two honest methods disagree
 TEST_ALPHA = 1e-3  # false-alarm probability of each test that adds or keeps a component ...
-LIMIT_CYCLE_ALPHA = 1e-5  # ... but a limit cycle, which changes the regime: over a run of a hundred
-                          # plucks and several tests each, none should appear from noise
+LIMIT_CYCLE_ALPHA = 1e-5  # a limit cycle changes the regime: over a run of a hundred plucks and
+                          # several tests each, none should be called one from noise; ...
+LIMIT_CYCLE_MODEL_ALPHA = 1e-2  # ... but it enters the model already at this level: a cycle at the
+                                # decay's own frequency is nearly degenerate with it, and a decay's
+                                # error without a cycle the data hint at would be far too small
 MAX_ROUNDS = 5
 
 
@@ -218,8 +221,7 @@ def decay_model(x: np.ndarray, sample_rate_hz: float, *, noise: float | None = N
         frequency_hz = spectral_peak(x, sample_rate_hz, noise, stderr=False).freq_hz
     k = averaging_block(sample_rate_hz, frequency_hz)
     y, fs, noise = block_means(x, k), sample_rate_hz / k, noise / math.sqrt(k)
-    peak = spectral_peak(y, fs, noise, stderr=False)  # its stderr where it is reported (``_analysis``)
-    region = peak_region(y, fs, peak)
+    peak, region = _peak(y, fs, noise, stderr=False)  # its stderr where it is reported (``_analysis``)
     t = np.arange(y.size) / fs
     try:
         fit, fitted, tests = _select_model(t, y, fs, peak, region, noise, max_modes, limit_cycle, start,
@@ -265,10 +267,14 @@ def analyze_decay(x: np.ndarray, sample_rate_hz: float, *, noise: float | None =
     dm = model if model is not None else decay_model(
         x, sample_rate_hz, noise=noise, frequency_hz=frequency_hz, max_modes=max_modes, limit_cycle=limit_cycle,
         start=start)
-    a = _analysis(dm, max_modes, secondary)
-    if not secondary and a.method != "least_squares":
-        a = _analysis(dm, max_modes, True)
-    return a
+    if not secondary:
+        try:
+            a = _analysis(dm, max_modes, False)
+            if a.method == "least_squares":
+                return a
+        except NotIdentifiable:
+            pass
+    return _analysis(dm, max_modes, True)
 
 
 def with_secondary(a: DecayAnalysis) -> DecayAnalysis:
@@ -292,7 +298,7 @@ def _analysis(dm: DecayModel, max_modes: int, secondary: bool) -> DecayAnalysis:
     pencil = ld = bb = hp = None
     secondary = secondary or fit is None
     if secondary:
-        peak = spectral_peak(y, fs, dm.noise_guess)
+        peak = _peak(y, fs, dm.noise_guess)[0]
         pencil = attempt("matrix_pencil", _pencil, y, fs, model_noise, dm.noise_guess, peak.freq_hz, max_modes, fit, t)
         if fit is not None:
             main = fit.mode(primary_mode(fit, t[-1], region))
@@ -336,6 +342,17 @@ def unaveraged(fit, k: int, dt: float):
 def averaging_block(sample_rate_hz: float, frequency_hz: float) -> int:
     """Raw samples per block for about SAMPLES_PER_PERIOD blocks per period."""
     return max(1, int(sample_rate_hz // (SAMPLES_PER_PERIOD * frequency_hz))) if frequency_hz > 0 else 1
+
+
+def _peak(y: np.ndarray, fs: float, noise: float, stderr: bool = True) -> tuple[Peak, tuple[float, float]]:
+    """The spectral peak (above one cycle in the record) and its region of the record less its
+    straight line: a drift's spectrum is strongest at the lowest bins, and a heavily damped
+    decay's peak is low and broad."""
+    n = y.size
+    u = np.arange(n) - (n - 1) / 2
+    d = y - y.mean() - u * (float(u @ y) / float(u @ u))
+    peak = spectral_peak(d, fs, noise, min_hz=fs / n, stderr=stderr)
+    return peak, peak_region(d, fs, peak)
 
 
 def peak_region(y: np.ndarray, fs: float, peak: Peak) -> tuple[float, float]:
@@ -484,7 +501,31 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
             break
         fit = new
         fitted.append(_described(fit))
-    return fit, fitted, tests
+    return _degenerate_cycle(t, y, fit, region), fitted, tests
+
+
+def _degenerate_cycle(t, y, fit: StructuredFit, region) -> StructuredFit:
+    """``fit`` with the covariance its model has where the limit cycle oscillates at the main
+    mode's natural frequency, when the fitted cycle lies within two Fourier bins of it and that
+    covariance is the larger for the main mode: a cycle at the decay's own frequency is told
+    from it only by the envelope's shape, and the fit's local curvature at a nearby frequency
+    would claim far more than the record holds."""
+    st = fit.structure
+    if not st.sustained:
+        return fit
+    i = primary_mode(fit, t[-1], region)
+    wn = 2 * math.pi * fit.mode(i).fn_hz
+    if abs(fit.omega_lc()[0] - wn) > 2 * 2 * math.pi / max(t[-1], 1e-12):
+        return fit
+    theta = fit.theta.copy()
+    theta[2 * st.n_modes] = wn
+    try:
+        at = fit_structure(t, y, theta, st, None if fit.noise.white else fit.noise, iterate=False)
+    except (NotIdentifiable, np.linalg.LinAlgError):
+        return fit
+    j = st.n_linear + 2 * i
+    wider = np.diag(at.cov)[j:j + 2] > np.diag(fit.cov)[j:j + 2]
+    return replace(fit, cov=at.cov) if wider.any() else fit
 
 
 def _local_noise(step: "_GaussNewton", t: np.ndarray, w: float, nm: NoiseModel) -> float:
@@ -530,7 +571,16 @@ def _line_or_mode(t, y, st, theta, passed: dict, nm: NoiseModel, duration, regio
 
 
 def _alpha(component: str) -> float:
-    return LIMIT_CYCLE_ALPHA if component == "limit cycle" else TEST_ALPHA
+    return LIMIT_CYCLE_MODEL_ALPHA if component == "limit cycle" else TEST_ALPHA
+
+
+def limit_cycle_significant(a: "DecayAnalysis") -> bool:
+    """Whether the limit cycle in ``a``'s model passes the regime's test (LIMIT_CYCLE_ALPHA, the
+    look-elsewhere factor included): a weaker one stays in the model for the decay's errors."""
+    if a.fit is None or not a.fit.structure.sustained:
+        return False
+    tests = [t for t in a.tests if t.component == "limit cycle" and t.kind == "wald"]
+    return bool(tests) and tests[-1].p_value < LIMIT_CYCLE_ALPHA
 
 
 def _preferred(passed: dict) -> "_Candidate | None":
@@ -595,9 +645,11 @@ def _candidates(t, fit: StructuredFit, fs: float, region, max_modes: int, limit_
     duration = t[-1]
     main = fit.mode(primary_mode(fit, duration, region))
     if limit_cycle and not st.sustained and main.zeta > 0:
+        # at the residual's line, and at the mode's natural frequency (where a cycle of a lightly
+        # damped mode hides: the score test picks the one that explains more)
         w = _residual_line(fit.residual, fs, lc_band(main, region, duration))
-        if w is not None:
-            out.append(_Candidate("limit cycle", np.column_stack([np.cos(w * t), np.sin(w * t)]), 2, (w,)))
+        for v in ([w] if w is not None else []) + [2 * math.pi * main.fn_hz]:
+            out.append(_Candidate("limit cycle", np.column_stack([np.cos(v * t), np.sin(v * t)]), 2, (v,)))
     if st.baseline_order < MAX_BASELINE_ORDER:
         order = st.baseline_order + 1
         col = legendre_basis(t, order, fit.t_range)[:, order:]
@@ -871,7 +923,8 @@ WHAT = {
 def _choose(a: DecayAnalysis) -> tuple[str, str, ModeEstimate, list[str]]:
     """The method to trust, why, its estimate (errors widened where honest methods disagree)
     and warnings. A candidate needs a damping ratio (finite stderr, 0 < zeta < 0.9) whose damped
-    frequency lies in the spectrum's peak region, with a full cycle of it in the record."""
+    frequency lies in the spectrum's peak region (widened by the mode's half-power bandwidth),
+    with a full cycle of it in the record."""
     why_not, warns = [], []
     lo, hi = a.peak_region_hz
     duration = a.n_samples / a.sample_rate_hz
@@ -883,7 +936,8 @@ def _choose(a: DecayAnalysis) -> tuple[str, str, ModeEstimate, list[str]]:
         if not (math.isfinite(m.zeta_stderr) and 0 < m.zeta < 0.9):
             why_not.append(f"{name} gave no damping ratio (zeta {m.zeta:.3g})")
             continue
-        if not lo <= m.fd_hz <= hi:
+        width = abs(m.sigma_per_s) / math.pi  # the mode's own half-power bandwidth: a heavily damped
+        if not lo - width <= m.fd_hz <= hi + width:  # decay's peak is broad and its maximum low
             why_not.append(f"{name}'s f_d {m.fd_hz:.4g} Hz lies outside the spectral peak ({lo:.4g}-{hi:.4g} Hz)")
             continue
         if m.fd_hz * duration < 1:

@@ -137,3 +137,52 @@ def test_whitening_is_exact_for_ar1():
     assert np.std(out) == pytest.approx(model.innovation_std, rel=0.02)
     fitted = fit_ar(w[:, 0])
     assert fitted.order >= 1 and fitted.coefficients[0] == pytest.approx(phi, abs=0.05)
+
+
+def test_heavily_damped_decay_with_drift_into_a_limit_cycle(rng):
+    """The hard case of issue 10: zeta 0.31 (over in three periods) with a 5 % drift and a
+    10 % limit cycle: the model holds all three, the decay's estimate is within its errors
+    (which include their correlation with the decay), and the cycle is measured."""
+    for k in range(2):
+        x, _ = _pluck(rng, 0.31, 5.6, 40, drift=0.05, lc=0.1, duration=2.0)
+        ch = _decay(x, [Event(0.3, "pluck", {})] if k else [])
+        d = ch["decay"]
+        assert ch["regime"] == "decay_to_limit_cycle"
+        assert d["baseline"]["order"] >= 1 and d["limit_cycle"] is not None
+        assert abs(d["zeta"] - 0.31) < 4 * d["zeta_stderr"]
+        assert abs(d["fn_hz"] - 5.6) < 4 * d["fn_stderr_hz"]
+        lc = d["limit_cycle"]
+        assert abs(lc["amplitude"] - 0.1) < 4 * lc["amplitude_stderr"]
+        assert {t["component"] for t in d["tests"]} >= {"limit cycle", "linear drift"}
+
+
+def test_no_limit_cycle_or_drift_from_noise(rng):
+    """Pure decays in white and in AR(1) noise: no limit cycle is added (the regime stays a
+    decay) and the tests that keep the model small are reported."""
+    for noise in ("white", "ar1", "white", "ar1"):
+        x, _ = _pluck(rng, 0.21, 5.6, 40, noise=noise, duration=2.0)
+        ch = _decay(x)
+        assert ch["regime"] == "decay"
+        assert ch["decay"]["limit_cycle"] is None
+        assert all(not t["passed"] for t in ch["decay"]["tests"] if t["test"] == "score")
+
+
+def test_other_methods_run_on_the_best_decay_only(make, rng):
+    _, x = make.pluck_train(FS, 12.0, [1.0, 5.0, 9.0], 0.05, 4.0, 0.5, 1.0, 1e-3, rng)
+    ch = _decay(x)
+    ran = [s["index"] for s in ch["segments"] if "error" not in s["decay"]["methods"]["matrix_pencil"]]
+    assert len(ran) == 1 and ch["spectrum"]["segment"] == ran[0]
+    others = [s for s in ch["segments"] if s["index"] != ran[0]]
+    assert all(s["decay"]["methods"]["log_decrement"]["error"].startswith("not run") for s in others)
+    assert ch["decay"]["n_decays"] == 3 and ch["decay"]["method"] == "least_squares"
+
+
+def test_coloured_noise_alone_has_no_segments(rng):
+    """The envelope's floor is measured from the noise's own spectrum: AR(1) noise, whose level
+    above fs/4 reads a third of its std, does not pass for oscillations."""
+    from fpse_lab.analysis.segment import find_segments
+
+    e = rng.standard_normal(60_000)
+    phi = ar1_with_corner(1.0, 50.0, FS).coefficients[0]
+    _, segs = find_segments(ArrayChannel("x_p", "mm", FS, lfilter([1.0], [1.0, -phi], e)))
+    assert segs == ()

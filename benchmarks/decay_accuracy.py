@@ -21,8 +21,9 @@ plus the quantisation variance step^2 / 12).
 
 Estimators, on the same records:
 
-* ``fpse``: ``fpse_lab.analysis.identify.identify`` on an ``ArrayChannel`` (the public path,
-  through ``identify_record`` below; never ``analyze_decay``), its channel ``decay``;
+* ``fpse``: ``fl.identify`` on an ``ArrayChannel`` where the branch has it, else
+  ``fpse_lab.analysis.identify.identify`` (the same path without the application layer), through
+  ``identify_record`` below, never ``analyze_decay``; its channel ``decay``;
 * ``lmfit``: a plain lmfit fit of ``c + A exp(-sigma t) cos(omega t + phi)`` from the true
   release (what a scientist gets by eye), started from the FFT peak and the first two peaks,
   lmfit's standard errors (scaled by the reduced chi-square);
@@ -94,7 +95,13 @@ class Event:
 
 
 def identify_record(channels: dict, events: list) -> dict:
-    """THE call of the public identify path (switched to ``fl.identify`` at merge)."""
+    """THE call of the public identify path: ``fl.identify`` (the application layer over
+    ``fpse_lab.analysis.identify.identify``) where the branch has it, else that function itself
+    on the same ``ArrayChannel``s (the whole identify path minus file reading)."""
+    import fpse_lab as fl
+
+    if "identify" in getattr(fl, "_PUBLIC", {}):
+        return fl.identify(channels, events=events).to_dict()
     return identify(channels, events)
 
 

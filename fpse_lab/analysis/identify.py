@@ -9,13 +9,14 @@ Per channel:
 1. segmentation (segment.py) on a chunked envelope: decays, limit cycles, growing
    oscillations; NaN holes of at most BRIDGE_MAX samples are bridged by interpolation and
    reported, longer ones end a segment (each part is identified on its own);
-2. every decay starts at its release: the pluck event if there is one near it, refined (and
-   without one, found) by a change point between the hold (a constant) and the free decay
-   extrapolated back from after the release, so the first swing belongs to the decay;
-3. the decay record (block-averaged, which leaves frequency and damping unchanged) goes to
-   ``analyze_decay`` (methods.py): the model (drift, limit cycle, modes) by BIC, the noise model
-   from the residuals, the method and its reason; a decay that settles into a limit cycle
-   becomes a ``decay`` row and a ``limit_cycle`` row;
+2. every decay starts at its release (``_release``): the change point between the hold (or
+   nothing) and the decay's model extrapolated back from after the release, in the pluck
+   event's window if the signal agrees with it, so the first swing belongs to the decay;
+3. the decay record (block-averaged, which leaves frequency and damping unchanged) gets its
+   model (``methods.decay_model``: drift, limit cycle, modes and noise colour chosen by score
+   and Wald tests) and ``analyze_decay`` (methods.py) the method and its reason; the other
+   methods run on the channel's best-determined decay; a decay that settles into a
+   significant limit cycle becomes a ``decay`` row and a ``limit_cycle`` row;
 4. the channel's ``decay`` is the inverse-variance weighted mean of the segments' chosen
    estimates when they agree (chi-square test), otherwise the best-determined segment; its
    ``regime`` names the transition (``decay_to_limit_cycle``, ``growth_to_limit_cycle``, ...).
@@ -39,7 +40,7 @@ import numpy as np
 from fpse_lab import __version__
 from fpse_lab.analysis.channel import Channel
 from fpse_lab.analysis.dsp import chi2_sf
-from fpse_lab.analysis.decay import Structure, fit_damped_sinusoids, fit_structure
+from fpse_lab.analysis.decay import fit_damped_sinusoids
 from fpse_lab.analysis.methods import (
     METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, decay_model,
     limit_cycle_significant, refit_model, unaveraged, with_secondary,

@@ -319,6 +319,8 @@ def print_table(cells: list[dict]) -> None:
     print("-" * len(head))
     for c in cells:
         for e in ESTIMATORS:
+            if e not in c["stats"]:
+                continue
             s = c["stats"][e]
             print(f"{cell_key(c) if e == 'fpse' else '':<58}{e:<7}{_fmt(s['zeta_bias_pct'], '11.3f')}"
                   f"{_fmt(s['zeta_rmse_crb'], '9.2f')}{_fmt(s['zeta_coverage'], '6.2f')}   "
@@ -352,6 +354,8 @@ def goals(cells: list[dict]) -> list[str]:
             if mz is not None and mz > 5:
                 lines.append(f"MISSED {q} an answer {mz:.1f} stderr off: {key}")
             for peer in ("lmfit", "n4sid"):
+                if peer not in c["stats"]:
+                    continue
                 p = c["stats"][peer]
                 pr, pse = p[f"{q}_rmse_crb"], p[f"{q}_rmse_crb_se"]
                 if r is not None and pr is not None and r - 2 * se > pr + 2 * pse:
@@ -405,7 +409,11 @@ def main():
     ap.add_argument("--out", type=Path, help="one JSON file per cell in this folder; cells already there are "
                                             "not run again (a long grid resumes where it stopped)")
     ap.add_argument("--report", action="store_true", help="only print the table of the cells in --out")
+    ap.add_argument("--no-peers", action="store_true", help="fpse-lab only (no lmfit, N4SID): for development")
     args = ap.parse_args()
+    if args.no_peers:
+        global ESTIMATORS
+        ESTIMATORS = ("fpse",)
     cells = grid(args.quick, args.cells)
     started = time.perf_counter()
     results, todo = [], cells

@@ -235,11 +235,18 @@ class StructuredFit:
     whitened_rss: float
     n_samples: int
     nfev: int
-    covariance_kind: str  # "gls" or "newey_west"
+    covariance_kind: str  # "gls" or "newey_west" (gls widened to the sandwich)
     whitened_ljung_box_p: float
     t_range: tuple[float, float] = (0.0, 1.0)  # first and last sample time: the baseline's u = -1, 1
     whitened_residual: np.ndarray | None = None
     whitened_jacobian: np.ndarray | None = None  # N x n_params, the order of ``cov``
+    local_cov: np.ndarray | None = None  # the fit's own covariance where ``cov`` was widened (None: ``cov``)
+
+    @property
+    def curvature_cov(self) -> np.ndarray:
+        """The covariance from the fit's local curvature (what extrapolating it is uncertain by),
+        also where ``cov`` was deliberately widened (a limit cycle at the decay's frequency)."""
+        return self.cov if self.local_cov is None else self.local_cov
 
     @property
     def bic(self) -> float:
@@ -293,8 +300,8 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
     ``theta0``, until a step moves theta by less than a thousandth of its standard error.
     ``noise`` is a noise.NoiseModel (None: white): data and model are prewhitened with it. The
     covariance is s_e^2 (J_w^T J_w)^-1 of the full parameter vector (s_e^2 from the whitened
-    residual), or the Newey-West sandwich when even the whitened residual fails the Ljung-Box
-    test. Raises NotIdentifiable without convergence."""
+    residual), widened to the Newey-West sandwich's largest variance ratio of a nonlinear
+    parameter when even the whitened residual fails the Ljung-Box test. Raises NotIdentifiable without convergence."""
     from fpse_lab.analysis.noise import autocovariance, ljung_box, newey_west, white, whiten
 
     t = np.asarray(t, dtype=float)
@@ -381,10 +388,15 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
     dof = n - st.n_params
     bread = inverse_normal(Jw)
     p_white = ljung_box(autocovariance(ew, 20), ew.size, st.n_params)
+    cov, kind = rss / dof * bread, "gls"
     if p_white < 1e-3:
-        cov, kind = newey_west(Jw, ew, bread), "newey_west"
-    else:
-        cov, kind = rss / dof * bread, "gls"
+        # Residuals still not white: the errors of the nonlinear parameters widened to the
+        # Newey-West sandwich's, never narrowed (from few samples the sandwich is biased low).
+        nw = newey_west(Jw, ew, bread)
+        nl = np.arange(st.n_linear, st.n_params)
+        ratio = float(np.max(np.diag(nw)[nl] / np.diag(cov)[nl])) if nl.size else 1.0
+        if ratio > 1.0:
+            cov, kind = cov * ratio, "newey_west"
     residual = y - terms.basis() @ beta
     if noise.white:  # the white noise the fit found: its residual's std
         noise = white(math.sqrt(rss / dof))

@@ -203,7 +203,12 @@ CORE = ("zeta", "fn_hz", "fd_hz")
 
 
 def combine(decays: list[dict]) -> dict:
-    """One decay from several: weighted mean if they agree, else the best-determined one."""
+    """One decay from several: weighted mean if they agree, else the best-determined one. Only
+    the decays that least squares identified count when there are any (a fallback method's
+    error leaves out its bias: one such decay, found in the noise, must not outweigh them)."""
+    fitted = [d for d in decays if d.get("method") in ("least_squares", "combined")]
+    if fitted:
+        decays = fitted
     if len(decays) == 1:
         return {**decays[0], "n_decays": 1}
     best = min(decays, key=lambda d: d["zeta_stderr"] / abs(d["zeta"]))
@@ -517,8 +522,11 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
         raise NotIdentifiable("no clean samples")
     filled = y if good.all() else np.where(good, y, np.nanmedian(y))
     event = _pluck_near(events, ch, start, seg.start + int(period_raw))
-    # after the release for sure: the end of the first swing, and not before the envelope's peak
-    safe = int(min(y.size - 1, max(release_index(filled, lead / q, period, noise), lead / q) + period / 4))
+    # after the release for sure: the end of the first swing, not before the envelope's peak
+    # and not more than a quarter period after it (at low SNR the first swing's end is vague,
+    # and a heavy decay loses 40 % of its amplitude in a quarter period)
+    first_swing = release_index(filled, lead / q, period, noise)
+    safe = int(min(y.size - 1, max(min(first_swing, lead / q + period / 4), lead / q) + period / 4))
     around = (event - start) / q if event is not None else None
     release = model = None
     if around is not None and safe - 2 * period <= around <= safe + period / 4:
@@ -607,9 +615,10 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
 
 def _prediction_var(fit, t: np.ndarray) -> np.ndarray:
     """Variance of the fit's prediction at times ``t`` from its parameters' covariance (first
-    order): what extrapolating it back from where it was fitted leaves uncertain."""
+    order, the local curvature's: not one widened for a limit cycle at the decay's frequency):
+    what extrapolating it back from where it was fitted leaves uncertain."""
     J = fit.terms(t).jacobian(fit.beta)
-    return np.maximum(np.einsum("ij,jk,ik->i", J, fit.cov, J), 0.0)
+    return np.maximum(np.einsum("ij,jk,ik->i", J, fit.curvature_cov, J), 0.0)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -706,8 +715,14 @@ def _regime(rows: list[dict]) -> str:
     ``growing``), or the transition they show when that is one kind throughout
     (``decay_to_limit_cycle``, ``growth_to_limit_cycle``, ``limit_cycle_to_decay``, ...: plucks
     on a running engine repeat it; decays of which fewer than half settle into a limit cycle are
-    a ``decay``), else the regime covering the most time; ``none``."""
-    seq = [r["regime"] for r in sorted(rows, key=lambda r: r["start_s"]) if "error" not in r]
+    a ``decay``), else the regime covering the most time; ``none``. A ``growing`` row that is a
+    limit cycle recovering from a decay that cancelled it (``_recovers``) counts as the limit
+    cycle."""
+    ordered = [r for r in sorted(rows, key=lambda r: r["start_s"]) if "error" not in r]
+    seq = [r["regime"] for r in ordered]
+    for i in range(1, len(seq)):
+        if seq[i] == "growing" and seq[i - 1] == "limit_cycle" and _recovers(ordered[i - 1], ordered[i]):
+            seq[i] = "limit_cycle"
     if not seq:
         return "none"
     collapsed = [s for i, s in enumerate(seq) if i == 0 or s != seq[i - 1]]
@@ -726,6 +741,19 @@ def _regime(rows: list[dict]) -> str:
         if "error" not in r:
             total[r["regime"]] = total.get(r["regime"], 0.0) + (r["stop_s"] - r["start_s"])
     return max(total, key=total.get)
+
+
+def _recovers(cycle: dict, growing: dict) -> bool:
+    """Whether a ``growing`` row right after a ``limit_cycle`` row is that cycle coming back: a
+    decay that cancelled a limit cycle of its frequency leaves a dip in the envelope from which
+    the cycle recovers at the decay's rate (at the same frequency, to no more than its
+    amplitude); no regime of its own."""
+    f0, f1 = cycle.get("frequency_hz"), growing.get("frequency_hz")
+    a0, a1 = cycle.get("amplitude"), growing.get("amplitude")
+    if not (f0 and f1 and a0 and a1):
+        return False
+    return (growing["start_s"] - cycle["stop_s"] <= 3.0 / f0 and abs(f1 - f0) <= 0.03 * f0
+            and a1 <= 1.5 * a0)
 
 
 def _main_oscillation(rows: list[dict]) -> dict | None:

@@ -34,8 +34,9 @@ about SAMPLES_PER_PERIOD samples per period (frequency and damping unchanged, se
    part after the decay has died, which is long), the drift by the whole record, and the decay
    by the joint fit: its covariance includes their correlation, so where the data cannot tell
    them apart the decay's standard error is large, not its error;
-3. **covariance**: generalised least squares (or Newey-West when even the whitened residual
-   is not white, noise.py);
+3. **covariance**: generalised least squares (widened to Newey-West's when even the whitened
+   residual is not white, noise.py; an AR noise model that would put less noise at the
+   decay's frequency than white noise is not used);
 4. **cross-checks**: the matrix pencil (on the prewhitened record when the noise is coloured;
    its error the Cramer-Rao bound at its estimate under the fitted model) and the spectral
    peak region; log decrement, Hilbert (FREEVIB, only where it applies: six periods, light
@@ -443,7 +444,7 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
             stat /= cal
             tests.append(ComponentTest(name, "wald", stat, dof, searched.get(name, 1.0), thr, stat > thr, rnd, cal))
             if stat <= thr and (drop is None or stat / thr < drop[2]):
-                drop = (name, which, stat / thr)
+                drop = (name, which, stat / thr, stat, dof)
         passed, best = {}, {}
         for c in cands:  # several starts of a damped mode: the one that explains most
             stat = step.score(whiten(c.columns, nm))
@@ -488,6 +489,22 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
         if new is None and st == fit.structure:  # the noise model alone: one Gauss-Newton step under it
             new = _try(t, y, step.params[st.n_linear:], st, nm, duration, region, iterate=False)
         new = new or _try(t, y, theta, st, nm, duration, region)
+        if (new is not None and drop is not None and _same_noise(nm, fit.noise, y.size)
+                and st.n_params < fit.structure.n_params):
+            # a component dropped costs about its Wald statistic; far more, and the fit without
+            # it went to another minimum (a heavy decay's mode taken by the cycle): kept
+            rise = (new.whitened_rss - fit.whitened_rss) / step.s2
+            if rise > drop[3] + 3 * math.sqrt(2 * drop[4]) + 5:
+                new = None
+        if st.sustained and not fit.structure.sustained and st.n_modes == fit.structure.n_modes:
+            # the model without the cycle made its main mode a compromise with it (slower, at
+            # a frequency between): the cycle also added to the first start of the main mode
+            i = primary_mode(fit, duration, region)
+            alt = theta.copy()
+            alt[2 * i:2 * i + 2] = starts[-1]
+            other = _try(t, y, alt, st, nm, duration, region)
+            if other is not None and (new is None or other.whitened_rss < new.whitened_rss):
+                new = other
         if new is None and st != fit.structure:
             failed.add((st, nm.describe()))
             new = _try(t, y, fit.theta, fit.structure, nm, duration, region) if not _same_noise(nm, fit.noise, y.size) else None
@@ -525,7 +542,7 @@ def _degenerate_cycle(t, y, fit: StructuredFit, region) -> StructuredFit:
         return fit
     j = st.n_linear + 2 * i
     wider = np.diag(at.cov)[j:j + 2] > np.diag(fit.cov)[j:j + 2]
-    return replace(fit, cov=at.cov) if wider.any() else fit
+    return replace(fit, cov=at.cov, local_cov=fit.cov) if wider.any() else fit
 
 
 def _local_noise(step: "_GaussNewton", t: np.ndarray, w: float, nm: NoiseModel) -> float:
@@ -542,16 +559,23 @@ def _local_noise(step: "_GaussNewton", t: np.ndarray, w: float, nm: NoiseModel) 
 
 def _steady_mode(fit: StructuredFit, step: "_GaussNewton", region) -> int | None:
     """A further damped mode (not the main one) inside the limit cycle's band whose decay rate is zero
-    within the test (Wald, one degree of freedom, at TEST_ALPHA): its index, else None."""
+    within the test (Wald, one degree of freedom, at TEST_ALPHA), or the main mode if it is the
+    steady one and another mode in the band decays: its index, else None."""
     st = fit.structure
     duration = fit.t_range[1] - fit.t_range[0]
     main = primary_mode(fit, duration, region)
     band = lc_band(fit.mode(main), region, duration)
     thr = chi2_isf(TEST_ALPHA, 1)
+    in_band = [band[0] <= fit.theta[2 * i + 1] / (2 * math.pi) <= band[1] for i in range(st.n_modes)]
+    steady = [step.wald([st.n_linear + 2 * i]) < thr for i in range(st.n_modes)]
     for i in range(st.n_modes):
-        w = fit.theta[2 * i + 1] / (2 * math.pi)
-        if i != main and band[0] <= w <= band[1] and step.wald([st.n_linear + 2 * i]) < thr:
+        if i != main and in_band[i] and steady[i]:
             return i
+    # the main mode itself, when it is the steady one and another mode decays (fitted from
+    # after the first swings of a heavy decay, the cycle is the larger of the two)
+    if steady[main] and any(j != main and in_band[j] and not steady[j] and fit.theta[2 * j] > 0
+                            for j in range(st.n_modes)):
+        return main
     return None
 
 
@@ -579,8 +603,10 @@ def limit_cycle_significant(a: "DecayAnalysis") -> bool:
     look-elsewhere factor included): a weaker one stays in the model for the decay's errors."""
     if a.fit is None or not a.fit.structure.sustained:
         return False
-    tests = [t for t in a.tests if t.component == "limit cycle" and t.kind == "wald"]
-    return bool(tests) and tests[-1].p_value < LIMIT_CYCLE_ALPHA
+    tests = [t for t in a.tests if t.component == "limit cycle"]
+    # the Wald test of the model that holds it, else the score test that just added it
+    tests = [t for t in tests if t.kind == "wald"] or [t for t in tests if t.passed]
+    return bool(tests) and bool(tests[-1].p_value < LIMIT_CYCLE_ALPHA)
 
 
 def _preferred(passed: dict) -> "_Candidate | None":
@@ -681,20 +707,21 @@ def _stray_cycle(t, y, fit: StructuredFit, duration: float, region) -> Structure
 
 def _tail_line(y: np.ndarray, fs: float, region, noise: float) -> float | None:
     """Angular frequency of a sustained sinusoid in the record's second half: at its periodogram
-    peak in the peak region, with an amplitude of five standard errors (white noise ``noise``)
+    peak in the peak region (the half detrended; a drift is fitted with it in each quarter), with an amplitude of five standard errors (white noise ``noise``)
     or more in each of its two halves, the later at least 0.7 of the earlier (a mode that still
     decays there, a displacer's, is not a limit cycle); else None."""
     tail = y[y.size // 2:]
-    if tail.size < 32:
+    if tail.size < 16:  # at least 8 samples a quarter for its 4 parameters
         return None
-    tail = tail - tail.mean()
+    tt = np.arange(tail.size) / fs
+    tail = tail - np.polyval(np.polyfit(tt, tail, 1), tt)  # a drift leaks into the periodogram
     w = _residual_line(tail, fs, region)
     if w is None:
         return None
     amps = []
     for part in (tail[: tail.size // 2], tail[tail.size // 2:]):
         tp = np.arange(part.size) / fs
-        C = np.column_stack([np.cos(w * tp), np.sin(w * tp), np.ones(part.size)])
+        C = np.column_stack([np.cos(w * tp), np.sin(w * tp), np.ones(part.size), tp])
         amps.append(float(np.hypot(*np.linalg.lstsq(C, part, rcond=None)[0][:2])))
     enough = 5 * noise * math.sqrt(2 / (tail.size // 2))
     return w if min(amps) > enough and amps[1] > 0.7 * amps[0] else None
@@ -727,7 +754,17 @@ def _noise_model(fit: StructuredFit, J: np.ndarray, cands: list[_Candidate]) -> 
     C = np.hstack([J] + [c.columns for c in cands])
     q = np.linalg.qr(C)[0]
     r = fit.residual
-    return fit_ar(r - q @ (q.T @ r), C.shape[1])
+    r = r - q @ (q.T @ r)
+    nm = fit_ar(r, C.shape[1])
+    # An AR model from a short record (tens of samples a few periods long) is often noise
+    # fitted to noise; one that puts less noise at the decay's frequency than white noise of
+    # its variance would claim a precision the record does not hold: white noise then.
+    if not nm.white:
+        duration = fit.t_range[1] - fit.t_range[0]
+        w = fit.mode(primary_mode(fit, duration)).fd_hz * 2 * math.pi * duration / max(r.size - 1, 1)
+        if nm.relative_psd(w) < 1.0:
+            return fit_ar(r, C.shape[1], max_order=0)
+    return nm
 
 
 def _same_noise(a: NoiseModel, b: NoiseModel, n: int) -> bool:

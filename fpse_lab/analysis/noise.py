@@ -14,8 +14,8 @@ fit is repeated on *prewhitened* data and model (generalised least squares, Box 
 first p samples through the innovations of the Levinson-Durbin recursion), which is efficient
 and whose covariance s_e^2 (J_w^T J_w)^-1 is honest. The Ljung-Box test (Ljung & Box,
 Biometrika 65(2), 297-303, 1978) says whether the residuals are white; when even the whitened
-residuals are not, the covariance is the Newey-West sandwich (Econometrica 55(3), 703-708,
-1987) instead.
+residuals are not, the errors are widened to those of the Newey-West sandwich (Econometrica
+55(3), 703-708, 1987); never narrowed, since from tens of samples the sandwich is biased low.
 """
 
 from __future__ import annotations
@@ -52,6 +52,14 @@ class NoiseModel:
 
     def describe(self) -> str:
         return "white" if self.white else f"AR({self.order})"
+
+    def relative_psd(self, omega: float) -> float:
+        """The noise's power spectral density at ``omega`` (rad per sample) over that of white
+        noise of the same variance: s_e^2 / |1 - sum phi_k e^(-i k omega)|^2 / std^2."""
+        if self.white or self.std <= 0:
+            return 1.0
+        a = 1.0 - sum(c * np.exp(-1j * (k + 1) * omega) for k, c in enumerate(self.coefficients))
+        return float(self.innovation_std**2 / abs(a) ** 2 / self.std**2)
 
     def as_dict(self) -> dict:
         from fpse_lab.jsonio import finite_or_none as f

@@ -98,6 +98,8 @@ class Decimated:
     spectrum: np.ndarray
     blocks: int  # periodograms averaged in ``spectrum``
 
+    MIN_BAND_BINS = 16
+
     def noise_spectrum(self) -> np.ndarray:
         """The noise's periodogram (per bin, like ``spectrum``), coloured or white: in bands a
         third of an octave wide, the lower quartile of ``spectrum`` over that of the noise
@@ -108,13 +110,16 @@ class Decimated:
         if f.size < 8:
             return np.full(f.size, white)
         q25 = chi2_isf(0.75, 2 * self.blocks) / (2 * self.blocks)  # quartile of the noise alone, over its mean
-        edges = f[1] * 2.0 ** (np.arange(0, math.log2(f[-1] / f[1]) + 1 / 3, 1 / 3))
+        # Bands of at least MIN_BAND_BINS bins: a peak fills a few bins, never most of a band.
         centres, levels = [], []
-        for lo, hi in zip(edges[:-1], edges[1:]):
-            sel = (f >= lo) & (f < hi)
-            if sel.sum() >= 4:
-                centres.append(math.sqrt(lo * hi))
-                levels.append(np.percentile(P[sel], 25) / q25)
+        i = 1
+        while i + self.MIN_BAND_BINS <= f.size:
+            j = max(i + self.MIN_BAND_BINS, int(np.searchsorted(f, f[i] * 2.0 ** (1 / 3))))
+            if f.size - j < self.MIN_BAND_BINS:
+                j = f.size
+            centres.append(math.sqrt(f[i] * f[j - 1]))
+            levels.append(np.percentile(P[i:j], 25) / q25)
+            i = j
         if not centres:
             return np.full(f.size, white)
         S = np.interp(f, centres, levels)
@@ -423,7 +428,9 @@ def find_segments(channel: Channel, events: Iterable = (), **envelope_options) -
     # is known (the amplitude-weighted median of the loud points), the envelope is made again
     # from the same block means with the high-pass at a fifth of it and the low-pass at eight
     # times it (less noise in the band).
-    loud = env.valid & (env.amplitude > ON * env.floor)
+    # A long hold outweighs a short decay at its own (slow) frequency: only points well above
+    # the high-pass vote.
+    loud = env.valid & (env.amplitude > ON * env.floor) & (env.frequency_hz > 4 * band[0])
     if loud.sum() >= 3:
         f_dom = _weighted_median(env.frequency_hz[loud], env.amplitude[loud] ** 2)
         if f_dom > 8 * band[0]:
@@ -488,8 +495,9 @@ def _rises(a: np.ndarray, offset: int, period_points: float, rate_hz: float) -> 
     points after each of which the envelope rises by a factor of 3 or more within a rise window
     (three periods and 0.3 s: a hand, not self-excitation) to at least half the largest
     amplitude of the window before it (smaller rises are modes beating, or a step's transient
-    beating with the first swings)."""
-    w = int(max(3, 3 * period_points + 0.3 * rate_hz))
+    beating with the first swings), and the window after the run's dip 1.2 times as loud on
+    average as the window before it."""
+    w = _rise_window(period_points, rate_hz)
     if a.size < 3:
         return []
     ahead = np.lib.stride_tricks.sliding_window_view(np.concatenate([a[1:], np.zeros(w)]), w).max(axis=1)
@@ -501,7 +509,25 @@ def _rises(a: np.ndarray, offset: int, period_points: float, rate_hz: float) -> 
             spans[-1][1] = j
         else:
             spans.append([i, j])
-    return [offset + i + int(np.argmin(a[i:j])) for i, j in spans if i > 0]
+    # the dip: the run's lowest point of the envelope averaged over a period
+    k = max(1, int(round(period_points)))
+    smooth = np.convolve(a, np.ones(k) / k, mode="same") if k > 1 else a
+    return [offset + i + int(np.argmin(a[i:j])) for i, j in spans
+            if i > 0 and _louder_after(a, i + int(np.argmin(smooth[i:j])), w)]
+
+
+def _rise_window(period_points: float, rate_hz: float) -> int:
+    """Envelope points within which a pluck's rise is complete: three periods and 0.3 s."""
+    return int(max(3, 3 * period_points + 0.3 * rate_hz))
+
+
+def _louder_after(a: np.ndarray, c: int, w: int) -> bool:
+    """Whether the envelope's ``w`` points after the dip at ``c`` are on average 1.2 times as loud
+    as the ``w`` before it: a pluck. A decay cancelling a limit cycle of its frequency dips to
+    the noise too, but recovers more slowly than it fell (|u e^(-s t) + c| is below its mirror
+    image about its minimum, so the window after has the lower mean, even for light damping);
+    after a pluck it is the louder, by e^(s (T - w)) for plucks T apart."""
+    return bool(a[c + 1:c + 1 + w].sum() >= 1.2 * a[max(0, c - w):c].sum())
 
 
 def _classify(env: Envelope, pa: int, pb: int, onset: str) -> list[Segment]:
@@ -638,22 +664,26 @@ def release_changepoint(y: np.ndarray, lo: int, hi: int, free: np.ndarray, noise
     the model's prediction (its parameters' errors, extrapolated back): a sample after the
     release then costs its -2 log-likelihood under N(free, noise^2 + free_var) (times noise^2),
     so that a residual within the prediction's error is not taken for the hold, nor a hold the
-    far extrapolation cannot tell from the decay for the decay."""
+    far extrapolation cannot tell from the decay for the decay; the cost of a sample explained
+    by nothing grows by the same log term (as broad as the prediction there)."""
     seg = y[lo:hi]
     m = seg.size
     if m < 2:
         return lo
     f = free[:m]
-    cap = 4 * noise**2
+    cap = np.full(m, 4 * noise**2)
     r2 = (seg - f) ** 2
     if free_var is not None:  # -2 log-likelihood of N(free, noise^2 + var), in units of noise^2
         ratio = 1.0 + free_var[:m] / noise**2
         r2 = noise**2 * (r2 / (noise**2 * ratio) + np.log(ratio))
+        # where the model is that uncertain, "explained by nothing" is as broad: the decay there
+        # is the model's if within two of its prediction errors, not the hold's by default
+        cap += noise**2 * np.log(ratio)
     tail = np.concatenate([np.cumsum(r2[::-1])[::-1], [0.0]])  # tail[k] = sum of r2[k:]
     idx = np.arange(m)
 
     def cost(cands):
-        held = np.minimum((seg[None, :] - f[cands, None]) ** 2, cap) * (idx[None, :] < cands[:, None])
+        held = np.minimum((seg[None, :] - f[cands, None]) ** 2, cap[None, :]) * (idx[None, :] < cands[:, None])
         return held.sum(axis=1) + tail[cands]
 
     # coarse to fine: about 64 candidates, then 16 around the best at an eighth of the spacing, ...

@@ -102,6 +102,17 @@ def test_decay_into_a_limit_cycle(rng):
     assert ch["oscillation"]["regime"] == "limit_cycle"
 
 
+def test_decay_cancelling_its_limit_cycle_is_one_decay(rng):
+    """A light decay in antiphase with a limit cycle at its frequency: the envelope dips to the
+    noise where the two cancel and rises again, slower than it fell; without an event that is
+    no new pluck (the benchmark's regime failures at 1.59 Hz before the dip test)."""
+    x, _ = _pluck(rng, 0.05, 1.59, 40, lc=0.1, phase=1.0 + math.pi, duration=10.0)
+    ch = _decay(x)
+    assert ch["regime"] == "decay_to_limit_cycle"
+    assert ch["decay"]["n_decays"] == 1
+    assert abs(ch["decay"]["zeta"] - 0.05) < 4 * ch["decay"]["zeta_stderr"]
+
+
 def test_two_periods_identify(rng):
     """A 2 s record of a 1.59 Hz decay (3.2 periods; the issue's 'too short' failure)."""
     x, _ = _pluck(rng, 0.05, 1.59, 40, hold=0.2, duration=1.8)

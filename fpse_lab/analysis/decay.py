@@ -292,7 +292,7 @@ STEP_TOL = 1e-6  # stop when a step moves theta by less than 1e-3 of its standar
 
 
 def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=None,
-                  max_nfev: int = MAX_NFEV, iterate: bool = True) -> StructuredFit:
+                  max_nfev: int = MAX_NFEV, iterate: bool = True, max_steps: int | None = None) -> StructuredFit:
     """Generalised least squares of structure ``st`` by variable projection (Golub & Pereyra,
     SIAM J. Numer. Anal. 10(2), 1973; Kaufman's Jacobian, BIT 15, 1975): for given nonlinear
     ``theta`` the linear coefficients are a linear least-squares solution, so only theta is
@@ -301,7 +301,10 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
     ``noise`` is a noise.NoiseModel (None: white): data and model are prewhitened with it. The
     covariance is s_e^2 (J_w^T J_w)^-1 of the full parameter vector (s_e^2 from the whitened
     residual), widened to the Newey-West sandwich's largest variance ratio of a nonlinear
-    parameter when even the whitened residual fails the Ljung-Box test. Raises NotIdentifiable without convergence."""
+    parameter when even the whitened residual fails the Ljung-Box test. ``iterate=False``: the
+    fit at ``theta0`` (linear coefficients solved); ``max_steps``: at most that many accepted
+    steps (from a start next to the minimum: a refit of the same decay's model to a slightly
+    longer record), converged or not. Raises NotIdentifiable without convergence."""
     from fpse_lab.analysis.noise import autocovariance, ljung_box, newey_west, white, whiten
 
     t = np.asarray(t, dtype=float)
@@ -334,6 +337,7 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
         raise NotIdentifiable("least squares: the start is not finite")
     lam = 1e-3
     converged = not iterate
+    steps = 0
     with np.errstate(all="ignore"):
         while iterate and nfev < max_nfev:
             terms, q, r, qty, ew, cost = cur
@@ -366,7 +370,9 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
             theta = theta + step
             cur = new
             lam = max(lam / 10, 1e-12)
-            if float(step @ A @ step) <= STEP_TOL * s2 or cost - new[5] <= 1e-14 * cost:
+            steps += 1
+            if (float(step @ A @ step) <= STEP_TOL * s2 or cost - new[5] <= 1e-14 * cost
+                    or (max_steps is not None and steps >= max_steps)):
                 converged = True
                 break
     if not converged or not np.all(np.isfinite(theta)):

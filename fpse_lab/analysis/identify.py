@@ -523,10 +523,12 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
     filled = y if good.all() else np.where(good, y, np.nanmedian(y))
     event = _pluck_near(events, ch, start, seg.start + int(period_raw))
     # after the release for sure: the end of the first swing, not before the envelope's peak
-    # and not more than a quarter period after it (at low SNR the first swing's end is vague,
-    # and a heavy decay loses 40 % of its amplitude in a quarter period)
+    # and not more than a margin after it (at low SNR the first swing's end is vague), plus
+    # the margin: a quarter period, or half the envelope's time constant if shorter (a heavy
+    # decay loses 40 % of its amplitude in a quarter period)
     first_swing = release_index(filled, lead / q, period, noise)
-    safe = int(min(y.size - 1, max(min(first_swing, lead / q + period / 4), lead / q) + period / 4))
+    margin = min(period / 4, 0.5 * tau * fs / q) if math.isfinite(tau) else period / 4
+    safe = int(min(y.size - 1, max(min(first_swing, lead / q + margin), lead / q) + margin))
     around = (event - start) / q if event is not None else None
     release = model = None
     if around is not None and safe - 2 * period <= around <= safe + period / 4:
@@ -569,22 +571,26 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
     again from there and the change point found again (from half a period before to a quarter after,
     inside the first window) until it moves by less than RELEASE_TOLERANCE of a period
     (RELEASE_PASSES at most); one round of the selection then checks the model on the record
-    from the release."""
-    def model_from(i, start=None, refit=False):
+    from the release (the whole selection, when the model was the last decay's)."""
+    def model_from(i, start=None, refit=False, rounds=None):
         clean = _runs(good[i:])
         stop = i + clean[0][1] if clean and clean[0][0] == 0 else i
         if stop - i < max(8, period):
             return None
         try:
             dm = refit_model(start, y[i:stop]) if refit else decay_model(
-                y[i:stop], fs, noise=noise, frequency_hz=f_hz, max_modes=max_modes, start=start)
+                y[i:stop], fs, noise=noise, frequency_hz=f_hz, max_modes=max_modes, start=start, rounds=rounds)
         except NotIdentifiable:
             return None
         return dm if dm.fit is not None else None
 
     if hi - lo < 3:
         return (hi if hi <= lo else lo), None
-    dm, at = (previous is not None and model_from(hi, previous)) or model_from(hi), hi
+    # the last decay's model, fitted as it is (its selection runs once, on the record from the
+    # release), else one selected here
+    dm = previous is not None and model_from(hi, previous, rounds=0)
+    selected = not dm
+    dm, at = dm or model_from(hi), hi
     if dm is None:
         return hi, None
     lo0, hi0 = lo, hi
@@ -594,7 +600,8 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
         t = (np.arange(lo, hi) - at - (k - 1) / 2) / fs  # the model's t = 0 is the centre of its first block
         resid = float(np.std(dm.fit.residual)) * math.sqrt(k)
         model = unaveraged(dm.fit, k, 1 / fs)
-        release = release_changepoint(filled, lo, hi, model.predict(t), resid, _prediction_var(dm.fit, t) * k)
+        pred_var = _prediction_var(dm.fit, t) * k
+        release = release_changepoint(filled, lo, hi, model.predict(t), resid, pred_var)
         if abs(release - at) <= max(1.0, RELEASE_TOLERANCE * period):
             break
         back = release in seen  # two models that point at each other: the latest one's verdict
@@ -608,7 +615,7 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
             break
     try:  # the model's selection checked on the record from the release (one round: the first
         # swing may show a weak second mode or a drift the shorter record did not)
-        return at, decay_model(None, fs, max_modes=max_modes, start=dm, rounds=1)
+        return at, decay_model(None, fs, max_modes=max_modes, start=dm, rounds=1 if selected else None)
     except NotIdentifiable:
         return at, dm
 

@@ -233,6 +233,7 @@ def decay_model(x: np.ndarray, sample_rate_hz: float, *, noise: float | None = N
 
 
 SECONDARY = ("matrix_pencil", "log_decrement", "hilbert", "half_power")
+REFIT_STEPS = 2
 NOT_RUN = "not run: least squares held (the other methods run on the best-determined decay)"
 
 
@@ -244,8 +245,10 @@ def refit_model(dm: DecayModel, x: np.ndarray) -> DecayModel:
     y = block_means(np.asarray(x, dtype=float), k)
     t = np.arange(y.size) / fs
     start = dm.fit
-    fit = _try(t, y, start.theta, start.structure, None if start.noise.white else start.noise, t[-1], region) \
-        if start is not None and y.size > start.structure.n_params else None
+    # two steps from the model of the same decay on a slightly shorter record: its minimum,
+    # to far within the errors (the step after them moves by a small fraction of one)
+    fit = _try(t, y, start.theta, start.structure, None if start.noise.white else start.noise, t[-1], region,
+               max_steps=REFIT_STEPS) if start is not None and y.size > start.structure.n_params else None
     if fit is None:
         return DecayModel(y, fs, k, dm.noise_guess, peak, region, None, error="least squares: the refit did not converge")
     return DecayModel(y, fs, k, dm.noise_guess, peak, region, fit, (_described(fit),))
@@ -389,8 +392,10 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
     if fit is not None:
         start = None
     elif isinstance(start, StructuredFit):
-        fit = _try(t, y, start.theta, start.structure, start.noise if not start.noise.white else None,
-                   duration, region)
+        # a first model only (rounds 0: another decay's, for this one's release): one step from it
+        nm0 = start.noise if not start.noise.white else None
+        fit = (_try(t, y, start.theta, start.structure, nm0, duration, region, iterate=False) if rounds == 0
+               else None) or _try(t, y, start.theta, start.structure, nm0, duration, region)
         i = primary_mode(start, start.t_range[1] - start.t_range[0])
         start = (float(start.theta[2 * i]), float(start.theta[2 * i + 1]))
     starts = [start] if start is not None else []
@@ -469,6 +474,19 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
             st = replace(st, n_modes=st.n_modes - 1, sustained=True)
             theta = np.append(np.delete(theta, [2 * i, 2 * i + 1]), theta[2 * i + 1])
             drop, passed = None, {}
+        elif limit_cycle and not st.sustained and _steady_alone(fit, step, region) and "steady" not in failed:
+            # the main mode neither decays nor grows, and no other mode decays: in a decay's
+            # record that is the limit cycle, and the decay (fitted from late, or small beside
+            # the cycle) is to be found again from the record's first periods
+            i = primary_mode(fit, duration, region)
+            tests.append(ComponentTest("damped mode's decay rate", "wald", step.wald([st.n_linear + 2 * i]), 1, 1.0,
+                                       chi2_isf(TEST_ALPHA, 1), False, rnd))
+            w_cycle = float(theta[2 * i + 1])
+            theta = theta.copy()
+            theta[2 * i:2 * i + 2] = starts[-1]
+            st, theta = replace(st, sustained=True), np.append(theta, w_cycle)
+            drop, passed = None, {}
+            failed.add("steady")  # once
         if drop is not None:
             st, theta = _without(st, theta, drop[0], drop[1])
             dropped[drop[0]] = nm.describe()
@@ -577,6 +595,19 @@ def _steady_mode(fit: StructuredFit, step: "_GaussNewton", region) -> int | None
                             for j in range(st.n_modes)):
         return main
     return None
+
+
+def _steady_alone(fit: StructuredFit, step: "_GaussNewton", region) -> bool:
+    """Whether the main mode's decay rate is zero within the test (Wald, TEST_ALPHA) and no
+    other mode in the limit cycle's band decays."""
+    st = fit.structure
+    duration = fit.t_range[1] - fit.t_range[0]
+    main = primary_mode(fit, duration, region)
+    if step.wald([st.n_linear + 2 * main]) >= chi2_isf(TEST_ALPHA, 1):
+        return False
+    band = lc_band(fit.mode(main), region, duration)
+    return not any(j != main and band[0] <= fit.theta[2 * j + 1] / (2 * math.pi) <= band[1]
+                   and fit.theta[2 * j] > 0 for j in range(st.n_modes))
 
 
 def _line_or_mode(t, y, st, theta, passed: dict, nm: NoiseModel, duration, region, s2: float):
@@ -855,10 +886,11 @@ def _distinct(cands: list[tuple[float, float]], poles: list[complex]) -> list[tu
     return out
 
 
-def _try(t, y, theta0, st: Structure, noise, duration, region=None, iterate: bool = True) -> StructuredFit | None:
+def _try(t, y, theta0, st: Structure, noise, duration, region=None, iterate: bool = True,
+         max_steps: int | None = None) -> StructuredFit | None:
     """A fit whose main mode oscillates (``_oscillates``), or None."""
     try:
-        fit = fit_structure(t, y, theta0, st, noise, iterate=iterate)
+        fit = fit_structure(t, y, theta0, st, noise, iterate=iterate, max_steps=max_steps)
     except (NotIdentifiable, np.linalg.LinAlgError, ValueError):
         return None
     return fit if _oscillates(fit.mode(primary_mode(fit, duration, region)), duration) else None
@@ -995,6 +1027,13 @@ def _choose(a: DecayAnalysis) -> tuple[str, str, ModeEstimate, list[str]]:
             o = a.mode(other)
             if other == name or o is None or not math.isfinite(o.zeta_stderr):
                 continue
+            if name not in HONEST and (o.zeta_stderr > chosen.zeta_stderr or o.fn_stderr_hz > chosen.fn_stderr_hz):
+                # a method whose error leaves out its bias, chosen because the honest ones gave
+                # no damping ratio: it knows no more than they do
+                chosen = replace(chosen, zeta_stderr=max(chosen.zeta_stderr, o.zeta_stderr),
+                                 fn_stderr_hz=max(chosen.fn_stderr_hz, o.fn_stderr_hz),
+                                 fd_stderr_hz=max(chosen.fd_stderr_hz, o.fd_stderr_hz))
+                warns.append(f"{name}'s errors widened to those of {other}, which gave no damping ratio")
             widened, note = _cross_check(chosen, o, name, other)
             if note:
                 warns.append(note)

@@ -10,7 +10,7 @@ what the lab records: a probe rest offset (1.5 mm) with a slow thermal drift, wh
 Measured, in the same run:
 
 * ``fpse-lab identify RUN --json --no-store`` as a subprocess (wall time including start-up;
-  peak RSS from the kernel's accounting of the child);
+  peak RSS: the CLI process's VmHWM);
 * the baseline: a minimal pipeline a competent user would write in the same process: read the
   channel, cut it at the known releases (the truth, which identify must find itself), and fit
   two damped modes plus offset to each decay with scipy's least_squares (block-averaged to 32
@@ -30,7 +30,6 @@ import json
 import math
 import multiprocessing as mp
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -94,19 +93,32 @@ def write_run(path: Path, duration: float, rate: float, rng) -> np.ndarray:
     return releases
 
 
+# The CLI's own entry point, reporting its peak RSS on the way out: VmHWM of its address space
+# (the rusage of a forked child counts the parent's pages from before the exec).
+_CLI = """
+import atexit, sys
+def _peak():
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            sys.stderr.write("VMHWM_KB " + line.split()[1] + "\\n")
+atexit.register(_peak)
+from fpse_lab.cli import main
+sys.argv = ["fpse-lab", *sys.argv[1:]]
+sys.exit(main())
+"""
+
+
 def run_cli(path: Path) -> tuple[float, dict, float]:
-    """Wall time, parsed JSON and peak RSS [MB] of ``fpse-lab identify PATH --json --no-store``."""
-    cli = Path(sys.executable).with_name("fpse-lab")
-    cmd = [str(cli)] if cli.exists() else [sys.executable, "-m", "fpse_lab"]
+    """Wall time, parsed JSON and peak RSS [MB] of ``fpse-lab identify PATH --json --no-store``
+    (the CLI's main in a fresh interpreter, as the installed script runs it)."""
     t0 = time.perf_counter()
-    proc = subprocess.Popen([*cmd, "identify", str(path), "--json", "--no-store"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    out, err = proc.communicate()
+    proc = subprocess.run([sys.executable, "-c", _CLI, "identify", str(path), "--json", "--no-store"],
+                          capture_output=True, text=True)
     elapsed = time.perf_counter() - t0
-    ru = resource.getrusage(resource.RUSAGE_CHILDREN)  # the largest child so far: this CLI run
     if proc.returncode != 0:
-        raise SystemExit(f"fpse-lab identify failed ({proc.returncode}): {err.strip()}")
-    return elapsed, json.loads(out), ru.ru_maxrss / 1024
+        raise SystemExit(f"fpse-lab identify failed ({proc.returncode}): {proc.stderr.strip()}")
+    peak = [int(line.split()[1]) for line in proc.stderr.splitlines() if line.startswith("VMHWM_KB ")]
+    return elapsed, json.loads(proc.stdout), (peak[-1] / 1024 if peak else math.nan)
 
 
 def minimal_pipeline(path: Path, releases: np.ndarray) -> tuple[float, list[tuple[float, float]]]:

@@ -9,13 +9,14 @@ Per channel:
 1. segmentation (segment.py) on a chunked envelope: decays, limit cycles, growing
    oscillations; NaN holes of at most BRIDGE_MAX samples are bridged by interpolation and
    reported, longer ones end a segment (each part is identified on its own);
-2. every decay starts at its release: the pluck event if there is one near it, refined (and
-   without one, found) by a change point between the hold (a constant) and the free decay
-   extrapolated back from after the release, so the first swing belongs to the decay;
-3. the decay record (block-averaged, which leaves frequency and damping unchanged) goes to
-   ``analyze_decay`` (methods.py): the model (drift, limit cycle, modes) by BIC, the noise model
-   from the residuals, the method and its reason; a decay that settles into a limit cycle
-   becomes a ``decay`` row and a ``limit_cycle`` row;
+2. every decay starts at its release (``_release``): the change point between the hold (or
+   nothing) and the decay's model extrapolated back from after the release, in the pluck
+   event's window if the signal agrees with it, so the first swing belongs to the decay;
+3. the decay record (block-averaged, which leaves frequency and damping unchanged) gets its
+   model (``methods.decay_model``: drift, limit cycle, modes and noise colour chosen by score
+   and Wald tests) and ``analyze_decay`` (methods.py) the method and its reason; the other
+   methods run on the channel's best-determined decay; a decay that settles into a
+   significant limit cycle becomes a ``decay`` row and a ``limit_cycle`` row;
 4. the channel's ``decay`` is the inverse-variance weighted mean of the segments' chosen
    estimates when they agree (chi-square test), otherwise the best-determined segment; its
    ``regime`` names the transition (``decay_to_limit_cycle``, ``growth_to_limit_cycle``, ...).
@@ -35,13 +36,14 @@ import warnings
 from typing import Iterable, Mapping
 
 import numpy as np
-from scipy.special import gammaincc
 
 from fpse_lab import __version__
 from fpse_lab.analysis.channel import Channel
-from fpse_lab.analysis.decay import Structure, fit_damped_sinusoids, fit_structure
+from fpse_lab.analysis.dsp import chi2_sf
+from fpse_lab.analysis.decay import fit_damped_sinusoids
 from fpse_lab.analysis.methods import (
-    METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, unaveraged,
+    METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, decay_model,
+    limit_cycle_significant, refit_model, unaveraged, with_secondary,
 )
 from fpse_lab.analysis.modal import NotIdentifiable
 from fpse_lab.analysis.modal import finite_or_none as _f
@@ -56,7 +58,10 @@ LENGTH_UNITS = {"m", "mm", "um", "µm", "μm", "in", "mil"}
 MAX_WINDOW_PERIODS = 50  # of a limit cycle or growth, read for its amplitude and frequency
 ENVELOPE_BAND_HZ = (0.3, 150.0)  # frequencies the segmentation looks for
 MIN_SAMPLES = 16
-RELEASE_PASSES = 2
+MAX_DECAY_TIME_CONSTANTS = 10  # of the envelope: how long a decay record is read at most ...
+MAX_DECAY_PERIODS = 60  # ... or this many periods, whichever is longer
+RELEASE_PASSES = 3
+RELEASE_TOLERANCE = 0.01  # of a period: where the release stops being looked for again
 
 
 class TooShort(NotIdentifiable):
@@ -93,12 +98,24 @@ def decay_dict(a: DecayAnalysis, t0_s: float) -> dict:
         "snr_db": _f(20 * math.log10(amp / (math.sqrt(2) * a.noise.std))) if amp and a.noise.std > 0 else None,
         "model": fit.structure.describe() if fit else None,
         "baseline": _baseline_dict(a) if fit else None,
-        "limit_cycle": _limit_cycle_dict(a) if fit and fit.structure.sustained else None,
+        "limit_cycle": {**_limit_cycle_dict(a), "significant": limit_cycle_significant(a)}
+        if fit and fit.structure.sustained else None,
         "peak_region_hz": [_f(v) for v in a.peak_region_hz],
         "models_tried": [{"model": c["structure"], "noise": c["noise"], "bic": _f(c["bic"])} for c in a.candidates],
-        "warnings": list(a.warnings),
+        "tests": [test.as_dict() for test in a.tests],
+        "warnings": list(a.warnings) + (
+            [f"a sustained oscillation of {out_lc['amplitude']:.3g} +- {out_lc['amplitude_stderr']:.2g} at "
+             f"{out_lc['frequency_hz']:.4g} Hz is in the model but too weak to call a limit cycle "
+             f"(p = {_lc_p(a):.2g}); the decay's errors include it"]
+            if (out_lc := (_limit_cycle_dict(a) if fit and fit.structure.sustained else None))
+            and not limit_cycle_significant(a) else []),
     }
     return out
+
+
+def _lc_p(a: DecayAnalysis) -> float:
+    tests = [t for t in a.tests if t.component == "limit cycle" and t.kind == "wald"]
+    return tests[-1].p_value if tests else math.nan
 
 
 def _baseline_dict(a: DecayAnalysis) -> dict:
@@ -186,7 +203,12 @@ CORE = ("zeta", "fn_hz", "fd_hz")
 
 
 def combine(decays: list[dict]) -> dict:
-    """One decay from several: weighted mean if they agree, else the best-determined one."""
+    """One decay from several: weighted mean if they agree, else the best-determined one. Only
+    the decays that least squares identified count when there are any (a fallback method's
+    error leaves out its bias: one such decay, found in the noise, must not outweigh them)."""
+    fitted = [d for d in decays if d.get("method") in ("least_squares", "combined")]
+    if fitted:
+        decays = fitted
     if len(decays) == 1:
         return {**decays[0], "n_decays": 1}
     best = min(decays, key=lambda d: d["zeta_stderr"] / abs(d["zeta"]))
@@ -242,7 +264,7 @@ def _weighted_mean(pairs) -> tuple[float, float, float, float]:
     if dof == 0:
         return mean, float(se[0]), math.nan, 1.0
     se_mean = math.sqrt(1 / np.sum(w)) * max(1.0, math.sqrt(chi2 / dof))
-    return mean, se_mean, chi2 / dof, float(gammaincc(dof / 2, chi2 / 2))  # chi-square survival
+    return mean, se_mean, chi2 / dof, chi2_sf(chi2, dof)
 
 
 # --------------------------------------------------------------------------- channels
@@ -344,12 +366,13 @@ def _identify_channel(name: str, ch: Channel, events: list, max_modes: int) -> d
         channel_warnings.append(f"channel '{name}': no oscillation above the noise floor "
                                 f"({env.noise_std:.3g} {ch.units} rms)")
     rows, decays, analyses, errors = [], [], [], []
+    previous = None  # the last decay's model: the first model of the next (plucks of one rig repeat)
     for seg in segments:
         row = _segment_row(seg, fs, ch.t0_s)
         extra = []
         try:
             if seg.regime == "decay":
-                parts = _analyze_decay_segment(ch, seg, env.noise_std, events, max_modes)
+                parts = _analyze_decay_segment(ch, seg, env.noise_std, events, max_modes, previous)
                 a, t0, release = min(parts, key=lambda p: p[0].chosen.zeta_stderr / abs(p[0].chosen.zeta))
                 row["decay"] = decay_dict(a, t0)
                 row["decay"]["release"] = release
@@ -357,7 +380,8 @@ def _identify_channel(name: str, ch: Channel, events: list, max_modes: int) -> d
                     row["start_s"], row["start_index"] = release["time_s"], release["index"]
                 row["clean_parts"] = len(parts)
                 decays.append(row)
-                analyses.append((row, a))
+                analyses.append((row, a, t0))
+                previous = a.fit or previous
                 extra = _limit_cycle_row(ch, seg, a, t0, row)
             else:
                 row.update(_oscillation(ch, seg))
@@ -366,6 +390,13 @@ def _identify_channel(name: str, ch: Channel, events: list, max_modes: int) -> d
             errors.append(str(exc))
         rows.append(row)
         rows += extra
+    if analyses:  # every method on the best-determined decay (the others' least squares held)
+        i_best = min(range(len(analyses)), key=lambda i: analyses[i][1].chosen.zeta_stderr / abs(analyses[i][1].chosen.zeta))
+        row, a, t0 = analyses[i_best]
+        full = with_secondary(a)
+        if full is not a:
+            row["decay"] = {**decay_dict(full, t0), "release": row["decay"]["release"]}
+            analyses[i_best] = (row, full, t0)
     rows = _drop_pluck_rises(rows)
     for i, r in enumerate(rows):
         r["index"] = i
@@ -376,7 +407,7 @@ def _identify_channel(name: str, ch: Channel, events: list, max_modes: int) -> d
         raise ChannelError(f"channel '{name}': no segment could be identified ({errors[0]})")
     decay = combine([r["decay"] for r in decays]) if decays else None
     if analyses:
-        best = min(analyses, key=lambda ra: ra[1].chosen.zeta_stderr / abs(ra[1].chosen.zeta))
+        best = analyses[i_best]
         spectrum = spectrum_dict(best[1], best[0]["index"])
         noise = best[1].noise.as_dict()
     else:
@@ -445,9 +476,16 @@ def _read_segment(ch: Channel, start: int, stop: int, f_hint_hz: float, skip: in
     rest = y[skip // q:]
     clean = rest[~np.isnan(rest)]
     f = f_hint_hz
-    if clean.size >= 16:
+    # the peak on block means at 8 per period of 25 Hz or of four times the hint (a heavily damped
+    # decay's envelope is mostly its hold's step, and its frequency low)
+    k = max(1, int(fs / q // (8 * max(25.0, 4 * f_hint_hz))))
+    if clean.size >= 16 * k:
+        x = block_means(clean, k)
+        u = np.arange(x.size) - (x.size - 1) / 2
+        x = x - x.mean() - u * (float(u @ x) / float(u @ u))  # less its line: a drift is no peak
         try:
-            peak = spectral_peak(clean, fs / q, noise_std(clean, 0.0, fs / q), min_hz=ENVELOPE_BAND_HZ[0])
+            peak = spectral_peak(x, fs / q / k, 1.0, min_hz=max(ENVELOPE_BAND_HZ[0], fs / q / x.size / k * 2),
+                                 stderr=False)
             f = max(f, peak.freq_hz)
         except NotIdentifiable:
             pass
@@ -462,56 +500,56 @@ def _pluck_near(events: list, ch: Channel, lo: int, hi: int) -> int | None:
     return max(idx) if idx else None
 
 
-def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: list, max_modes: int):
-    """Find the release of one decay segment, read the decay from there, split it at long NaN
-    holes and analyse every clean part of at least one period. Returns [(DecayAnalysis, t0_s,
-    release dict), ...] with t0_s the channel time of the analysed record's first sample."""
+def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: list, max_modes: int,
+                           previous=None):
+    """Find the release of one decay segment, split the decay from there at long NaN holes and
+    analyse every clean part of at least one period. The segment is read once, in blocks of a
+    few raw samples (``_read_segment``), at most MAX_DECAY_TIME_CONSTANTS envelope time
+    constants or MAX_DECAY_PERIODS periods after its start, whichever is longer (a limit cycle
+    that follows needs no more to be measured). Returns [(DecayAnalysis, t0_s, release dict),
+    ...] with t0_s the channel time of the analysed record's first sample."""
     fs = float(ch.sample_rate_hz)
     period_raw = fs / seg.frequency_hz
     lead = int(min(seg.start, 1.5 * period_raw))
     start = seg.start - lead
-    y, q, f = _read_segment(ch, start, seg.stop, seg.frequency_hz, skip=lead)
+    tau = -1.0 / seg.rate_per_s if seg.rate_per_s < 0 else math.inf
+    longest = max(MAX_DECAY_TIME_CONSTANTS * tau if math.isfinite(tau) else 0.0, MAX_DECAY_PERIODS / seg.frequency_hz)
+    stop = int(min(seg.stop, seg.start + longest * fs))
+    y, q, f = _read_segment(ch, start, stop, seg.frequency_hz, skip=lead)
     period = fs / f / q  # samples of y
     noise = noise_raw / math.sqrt(q)  # white noise averaged over blocks of q
     good = ~np.isnan(y)
     if not good.any():
         raise NotIdentifiable("no clean samples")
-    filled = np.where(good, y, np.nanmedian(y))
+    filled = y if good.all() else np.where(good, y, np.nanmedian(y))
     event = _pluck_near(events, ch, start, seg.start + int(period_raw))
-    # after the release for sure: the end of the first swing, and not before the envelope's peak
-    safe = int(min(y.size - 1, max(release_index(filled, lead / q, period, noise), lead / q) + period / 4))
+    # after the release for sure: the end of the first swing, not before the envelope's peak
+    # and not more than a margin after it (at low SNR the first swing's end is vague), plus
+    # the margin: a quarter period, or half the envelope's time constant if shorter (a heavy
+    # decay loses 40 % of its amplitude in a quarter period)
+    first_swing = release_index(filled, lead / q, period, noise)
+    margin = min(period / 4, 0.5 * tau * fs / q) if math.isfinite(tau) else period / 4
+    safe = int(min(y.size - 1, max(min(first_swing, lead / q + margin), lead / q) + margin))
     around = (event - start) / q if event is not None else None
-    if around is not None and -0.25 * period <= safe - around <= 0.6 * period:
+    release = model = None
+    if around is not None and safe - 2 * period <= around <= safe + period / 4:
         lo, hi = int(max(0, around - period / 4)), int(min(y.size, around + period / 4))
-        release = _refine_release(filled, lo, hi, hi, period, f, fs / q, seg)
+        release, model = _release(y, filled, good, lo, hi, period, f, fs / q, noise, max_modes, previous)
         how = "pluck event, refined by the change point"
-    else:
-        lo = int(max(0, safe - 1.25 * period))
-        release = _refine_release(filled, lo, safe, safe, period, f, fs / q, seg)
+        if release >= hi - 1:  # the decay starts after the window: the event marks the grab
+            release = model = None
+    if release is None:
+        lo, hi = int(max(0, safe - 1.25 * period)), safe
+        release, model = _release(y, filled, good, lo, hi, period, f, fs / q, noise, max_modes, previous)
         how = "change point of the signal" + (f" (the pluck event at {ch.t0_s + event / fs:.4g} s does not mark "
                                               f"the release: a grab?)" if event is not None else "")
-    raw_release, analysis = start + release * q, None
-    for _ in range(RELEASE_PASSES):  # the release again from the full model of the decay, if it moved
-        y = read_block_means(ch, raw_release, seg.stop, q)  # from the release: the first block starts there
-        good = ~np.isnan(y)
-        first = _runs(good)[0] if good.any() else (0, 0)
-        if first[0] != 0 or first[1] < period:
-            break
-        analysis = analyze_decay(y[:first[1]], fs / q, noise=noise, frequency_hz=f, max_modes=max_modes)
-        if analysis.fit is None:
-            break
-        moved = _release_from_model(filled, raw_release, start, q, fs, period, analysis)
-        if abs(moved - release) <= 1:
-            break
-        release, raw_release, analysis = moved, start + moved * q, None
+    raw_release = start + release * q
     parts = []
-    for a, b in _runs(good):
+    for a, b in _runs(good[release:]):
         if b - a < period:
             continue
-        if a == 0 and analysis is not None:
-            part = analysis
-        else:
-            part = analyze_decay(y[a:b], fs / q, noise=noise, frequency_hz=f, max_modes=max_modes)
+        part = analyze_decay(y[release + a:release + b], fs / q, noise=noise, frequency_hz=f, max_modes=max_modes,
+                             model=model if a == 0 else None, secondary=False)
         t0 = ch.t0_s + (raw_release + a * q + (q - 1) / 2) / fs + part.time_offset_s
         info = {"index": int(raw_release + a * q), "time_s": _f(ch.t0_s + (raw_release + a * q) / fs),
                 "from": how if a == 0 else "end of a NaN hole",
@@ -522,35 +560,73 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
     return parts
 
 
-def _release_from_model(y: np.ndarray, raw_release: int, start: int, q: int, fs: float, period: float,
-                        a: DecayAnalysis) -> int:
-    """The change point (``segment.release_changepoint``) of ``y`` (blocks of q raw samples from
-    raw index ``start``) within half a period of the release, with the decay's full model
-    extrapolated back; in blocks of ``y``."""
-    release = (raw_release - start) // q
-    lo, hi = int(max(0, release - period / 2)), int(min(y.size, release + period / 2))
-    k = int(round(fs / q / a.sample_rate_hz))  # blocks of y per block of the analysed record
-    t = ((np.arange(lo, hi) - release) - (k - 1) / 2) * q / fs
-    noise = float(np.std(a.fit.residual)) * math.sqrt(k)
-    return release_changepoint(y, lo, hi, unaveraged(a.fit, k, q / fs).predict(t), noise)
+def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: int, period: float, f_hz: float,
+             fs: float, noise: float, max_modes: int, previous=None):
+    """The release in y[lo:hi] (blocks of a few raw samples at rate ``fs``), and the decay's model
+    from there (a ``methods.DecayModel``, or None to make it anew). The model (``decay_model``:
+    drift, limit cycle, modes, noise; its first model ``previous``, the last decay's, if given:
+    plucks of one rig repeat) is selected on the record from ``hi`` on, after the release for
+    sure, extrapolated back, and the release is the change point between "not explained" (or
+    the hold) and that model (``segment.release_changepoint``, with the model's prediction error
+    where it is extrapolated: ``_prediction_var``); the model's structure is fitted
+    again from there and the change point found again (from half a period before to a quarter after,
+    inside the first window) until it moves by less than RELEASE_TOLERANCE of a period
+    (RELEASE_PASSES at most); one round of the selection then checks the model on the record
+    from the release (the whole selection, when the model was the last decay's)."""
+    def model_from(i, start=None, refit=False, rounds=None):
+        clean = _runs(good[i:])
+        stop = i + clean[0][1] if clean and clean[0][0] == 0 else i
+        if stop - i < max(8, period):
+            return None
+        try:
+            dm = refit_model(start, y[i:stop]) if refit else decay_model(
+                y[i:stop], fs, noise=noise, frequency_hz=f_hz, max_modes=max_modes, start=start, rounds=rounds)
+        except NotIdentifiable:
+            return None
+        return dm if dm.fit is not None else None
+
+    if hi - lo < 3:
+        return (hi if hi <= lo else lo), None
+    # the last decay's model, fitted as it is (its selection runs once, on the record from the
+    # release), else one selected here
+    dm = previous is not None and model_from(hi, previous, rounds=0)
+    selected = not dm
+    dm, at = dm or model_from(hi), hi
+    if dm is None:
+        return hi, None
+    lo0, hi0 = lo, hi
+    seen = {at}
+    for _ in range(RELEASE_PASSES):
+        k = dm.block
+        t = (np.arange(lo, hi) - at - (k - 1) / 2) / fs  # the model's t = 0 is the centre of its first block
+        resid = float(np.std(dm.fit.residual)) * math.sqrt(k)
+        model = unaveraged(dm.fit, k, 1 / fs)
+        pred_var = _prediction_var(dm.fit, t) * k
+        release = release_changepoint(filled, lo, hi, model.predict(t), resid, pred_var)
+        if abs(release - at) <= max(1.0, RELEASE_TOLERANCE * period):
+            break
+        back = release in seen  # two models that point at each other: the latest one's verdict
+        seen.add(release)
+        new = model_from(release, dm, refit=True)
+        if new is None:
+            break
+        dm, at = new, release
+        lo, hi = int(max(lo0, release - period / 2)), int(min(hi0, release + period / 4))
+        if back:
+            break
+    try:  # the model's selection checked on the record from the release (one round: the first
+        # swing may show a weak second mode or a drift the shorter record did not)
+        return at, decay_model(None, fs, max_modes=max_modes, start=dm, rounds=1 if selected else None)
+    except NotIdentifiable:
+        return at, dm
 
 
-def _refine_release(y: np.ndarray, lo: int, hi: int, fit_from: int, period: float, f_hz: float, fs: float,
-                    seg: Segment) -> int:
-    """The release in y[lo:hi] (``segment.release_changepoint``), the free decay fitted on up to
-    eight periods from ``fit_from`` on (one mode plus offset) and extrapolated back."""
-    stop = int(min(y.size, fit_from + 8 * period))
-    if stop - fit_from < max(8, period) or hi - lo < 3:
-        return fit_from if hi <= lo else lo
-    t = (np.arange(fit_from, stop) - fit_from) / fs
-    sigma0 = max(-seg.rate_per_s, 0.01 * 2 * math.pi * f_hz)
-    try:
-        fit = fit_structure(t, y[fit_from:stop], [sigma0, 2 * math.pi * f_hz], Structure(0, 1, False))
-    except (NotIdentifiable, np.linalg.LinAlgError):
-        return hi
-    tw = (np.arange(lo, hi) - fit_from) / fs
-    noise = float(np.std(fit.residual))
-    return release_changepoint(y, lo, hi, fit.predict(tw), noise)
+def _prediction_var(fit, t: np.ndarray) -> np.ndarray:
+    """Variance of the fit's prediction at times ``t`` from its parameters' covariance (first
+    order, the local curvature's: not one widened for a limit cycle at the decay's frequency):
+    what extrapolating it back from where it was fitted leaves uncertain."""
+    J = fit.terms(t).jacobian(fit.beta)
+    return np.maximum(np.einsum("ij,jk,ik->i", J, fit.curvature_cov, J), 0.0)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -565,7 +641,7 @@ def _limit_cycle_row(ch: Channel, seg: Segment, a: DecayAnalysis, t0: float, row
     sustained component's amplitude and frequency (and, over a window of at least five periods
     after the switch, its own growth rate)."""
     fit = a.raw_fit
-    if fit is None or not fit.structure.sustained:
+    if fit is None or not fit.structure.sustained or not limit_cycle_significant(a):
         return []
     main = a.primary
     amp0 = fit.amplitude(main)[0]
@@ -646,8 +722,15 @@ def _regime(rows: list[dict]) -> str:
     """The channel's regime: the one regime of its segments (``decay``, ``limit_cycle``,
     ``growing``), or the transition they show when that is one kind throughout
     (``decay_to_limit_cycle``, ``growth_to_limit_cycle``, ``limit_cycle_to_decay``, ...: plucks
-    on a running engine repeat it), else the regime covering the most time; ``none``."""
-    seq = [r["regime"] for r in sorted(rows, key=lambda r: r["start_s"]) if "error" not in r]
+    on a running engine repeat it; decays of which fewer than half settle into a limit cycle are
+    a ``decay``), else the regime covering the most time; ``none``. A ``growing`` row that is a
+    limit cycle recovering from a decay that cancelled it (``_recovers``) counts as the limit
+    cycle."""
+    ordered = [r for r in sorted(rows, key=lambda r: r["start_s"]) if "error" not in r]
+    seq = [r["regime"] for r in ordered]
+    for i in range(1, len(seq)):
+        if seq[i] == "growing" and seq[i - 1] == "limit_cycle" and _recovers(ordered[i - 1], ordered[i]):
+            seq[i] = "limit_cycle"
     if not seq:
         return "none"
     collapsed = [s for i, s in enumerate(seq) if i == 0 or s != seq[i - 1]]
@@ -658,12 +741,27 @@ def _regime(rows: list[dict]) -> str:
         a, b = pairs.pop()
         return f"{TRANSITION_NAMES[a]}_to_{TRANSITION_NAMES[b]}"
     if pairs == {("decay", "limit_cycle"), ("limit_cycle", "decay")} and collapsed[0] == "decay":
-        return "decay_to_limit_cycle"  # plucks on a running engine: each decays back to the limit cycle
+        # plucks on a running engine, each decaying back to the limit cycle: if most of them do
+        n_decay, n_cycle = seq.count("decay"), seq.count("limit_cycle")
+        return "decay_to_limit_cycle" if 2 * n_cycle >= n_decay else "decay"
     total: dict[str, float] = {}
     for r in rows:
         if "error" not in r:
             total[r["regime"]] = total.get(r["regime"], 0.0) + (r["stop_s"] - r["start_s"])
     return max(total, key=total.get)
+
+
+def _recovers(cycle: dict, growing: dict) -> bool:
+    """Whether a ``growing`` row right after a ``limit_cycle`` row is that cycle coming back: a
+    decay that cancelled a limit cycle of its frequency leaves a dip in the envelope from which
+    the cycle recovers at the decay's rate (at the same frequency, to no more than its
+    amplitude); no regime of its own."""
+    f0, f1 = cycle.get("frequency_hz"), growing.get("frequency_hz")
+    a0, a1 = cycle.get("amplitude"), growing.get("amplitude")
+    if not (f0 and f1 and a0 and a1):
+        return False
+    return (growing["start_s"] - cycle["stop_s"] <= 3.0 / f0 and abs(f1 - f0) <= 0.03 * f0
+            and a1 <= 1.5 * a0)
 
 
 def _main_oscillation(rows: list[dict]) -> dict | None:

@@ -7,28 +7,29 @@ Here the noise is modelled as a stationary AR(p) process,
 
     n_t = phi_1 n_{t-1} + ... + phi_p n_{t-p} + e_t,   e_t white with variance s_e^2,
 
-fitted to the residuals by Yule-Walker (Levinson-Durbin), the order chosen by AIC; then the
+fitted to the residuals by Yule-Walker (Levinson-Durbin), the order chosen by the Bayesian
+information criterion (AIC would model white noise as AR in a quarter of records); then the
 fit is repeated on *prewhitened* data and model (generalised least squares, Box & Jenkins,
 *Time Series Analysis*, ch. 9; the Cochrane-Orcutt / Prais-Winsten iteration, exact for the
 first p samples through the innovations of the Levinson-Durbin recursion), which is efficient
 and whose covariance s_e^2 (J_w^T J_w)^-1 is honest. The Ljung-Box test (Ljung & Box,
 Biometrika 65(2), 297-303, 1978) says whether the residuals are white; when even the whitened
-residuals are not, the covariance is the Newey-West sandwich (Econometrica 55(3), 703-708,
-1987) instead.
+residuals are not, the errors are widened to those of the Newey-West sandwich (Econometrica
+55(3), 703-708, 1987); never narrowed, since from tens of samples the sandwich is biased low.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
-from scipy.signal import lfilter
-from scipy.special import gammaincc
+
+from fpse_lab.analysis.dsp import chi2_sf
 
 MAX_AR_ORDER = 6
 LJUNG_BOX_LAGS = 20
-WHITE_P_VALUE = 0.01  # Ljung-Box p-value below which residuals count as coloured
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,14 @@ class NoiseModel:
 
     def describe(self) -> str:
         return "white" if self.white else f"AR({self.order})"
+
+    def relative_psd(self, omega: float) -> float:
+        """The noise's power spectral density at ``omega`` (rad per sample) over that of white
+        noise of the same variance: s_e^2 / |1 - sum phi_k e^(-i k omega)|^2 / std^2."""
+        if self.white or self.std <= 0:
+            return 1.0
+        a = 1.0 - sum(c * np.exp(-1j * (k + 1) * omega) for k, c in enumerate(self.coefficients))
+        return float(self.innovation_std**2 / abs(a) ** 2 / self.std**2)
 
     def as_dict(self) -> dict:
         from fpse_lab.jsonio import finite_or_none as f
@@ -96,7 +105,7 @@ def levinson(gamma: np.ndarray, order: int) -> tuple[list[np.ndarray], np.ndarra
 
 
 def fit_ar(residual: np.ndarray, n_params: int = 0, max_order: int = MAX_AR_ORDER) -> NoiseModel:
-    """The AR model of ``residual`` (order 0..max_order by AIC, Yule-Walker), with the
+    """The AR model of ``residual`` (order 0..max_order by the BIC, Yule-Walker), with the
     Ljung-Box p-value of the residual itself. ``n_params`` is the number of parameters of the
     fit that made the residual (its degrees of freedom are n - n_params)."""
     r = np.asarray(residual, dtype=float)
@@ -112,9 +121,9 @@ def fit_ar(residual: np.ndarray, n_params: int = 0, max_order: int = MAX_AR_ORDE
         phis, v = levinson(gamma, max_order)
     except np.linalg.LinAlgError:
         return NoiseModel(math.sqrt(var0), math.sqrt(var0), (), p_white)
-    aic = n * np.log(np.maximum(v, 1e-300)) + 2 * np.arange(max_order + 1)
-    p = int(np.argmin(aic))
-    if p == 0 or p_white >= WHITE_P_VALUE:  # the residual is white: no reason to model colour
+    bic = n * np.log(np.maximum(v, 1e-300)) + math.log(n) * np.arange(max_order + 1)
+    p = int(np.argmin(bic))
+    if p == 0:  # the BIC prefers white noise
         return NoiseModel(math.sqrt(var0), math.sqrt(var0), (), p_white)
     phi = phis[p]
     if np.max(np.abs(np.roots(np.concatenate([[1.0], -phi])))) >= 0.999:
@@ -130,12 +139,14 @@ def ljung_box(gamma: np.ndarray, n: int, n_params: int = 0, lags: int = LJUNG_BO
         return math.nan
     rho = gamma[1:h + 1] / gamma[0]
     q = n * (n + 2) * float(np.sum(rho**2 / (n - np.arange(1, h + 1))))
-    return float(gammaincc(h / 2, q / 2))
+    return chi2_sf(q, h)
 
 
-def _stationary_start(phi: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
+@lru_cache(maxsize=64)
+def _stationary_start(phi: tuple[float, ...]) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
     """Predictors of orders 0..p-1 and the relative innovation variances v_k / v_p for the
     first p samples of a stationary AR(p) process with coefficients ``phi``."""
+    phi = np.asarray(phi, dtype=float)
     p = phi.size
     # autocovariances of the AR process with unit innovation variance (Yule-Walker, solved)
     A = np.zeros((p + 1, p + 1))
@@ -147,22 +158,28 @@ def _stationary_start(phi: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
     b[0] = 1.0
     gamma = np.linalg.solve(A, b)
     phis, v = levinson(gamma, p)
-    return phis, v / v[p]
+    return tuple(phis), v / v[p]
 
 
 def whiten(v: np.ndarray, noise: NoiseModel) -> np.ndarray:
     """The innovations of ``v`` (1-D, or 2-D with time along axis 0) under the AR model of
-    ``noise``: exact for the first p samples, so no sample is dropped. White noise of the model
-    becomes white noise of variance innovation_std^2; a white model leaves ``v`` as it is."""
+    ``noise``: e_n = v_n - sum_k phi_k v_(n-k) (an FIR filter), exact for the first p samples
+    (the Levinson predictors of lower order, scaled to the same innovation variance), so no
+    sample is dropped. White noise of the model becomes white noise of variance
+    innovation_std^2; a white model leaves ``v`` as it is."""
     if noise.white:
         return v
-    phi = np.asarray(noise.coefficients)
-    p = phi.size
-    a = np.concatenate([[1.0], -phi])
-    out = lfilter(a, [1.0], v, axis=0)
-    phis, rel = _stationary_start(phi)
-    for k in range(min(p, v.shape[0])):
-        pred = phis[k] @ v[k - 1::-1][: k] if k else 0.0
+    phi = noise.coefficients
+    p = len(phi)
+    v = np.asarray(v, dtype=float)
+    out = v.copy()
+    n = v.shape[0]
+    for k, c in enumerate(phi, start=1):
+        if k < n:
+            out[p:] -= c * v[p - k:n - k]
+    phis, rel = _stationary_start(tuple(phi))
+    for k in range(min(p, n)):
+        pred = phis[k] @ v[k - 1::-1][:k] if k else 0.0
         out[k] = (v[k] - pred) / math.sqrt(rel[k])
     return out
 

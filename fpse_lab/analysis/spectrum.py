@@ -30,12 +30,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.fft import next_fast_len
-from scipy.linalg import eigh, hankel
-from scipy.signal import hilbert
-
 from fpse_lab.analysis.crb import cramer_rao_bound
 from fpse_lab.analysis.decay import DampedSinusoid
+from fpse_lab.analysis.dsp import analytic_signal  # noqa: F401  (re-exported: spectrum.analytic_signal)
 from fpse_lab.analysis.modal import ModeEstimate, NotIdentifiable
 
 
@@ -56,13 +53,6 @@ def noise_std(x: np.ndarray, signal_hz: float = 0.0, sample_rate_hz: float = 1.0
     return float(math.sqrt(np.median(P[band]) / math.log(2)))
 
 
-def analytic_signal(x: np.ndarray) -> np.ndarray:
-    """x + i H[x] by FFT (scipy.signal.hilbert), zero-padded to twice the length so that the
-    transform's periodic wrap-around does not fold one end of the record onto the other."""
-    x = np.asarray(x, dtype=float)
-    return hilbert(x, next_fast_len(2 * x.size))[: x.size]
-
-
 def noise_std_rel_error(n: int) -> float:
     """Relative standard error of ``noise_std`` on n white-noise samples: 1.8 / sqrt(n),
     measured by Monte Carlo (2000 records each of 1502 and 6000 samples: 4.7 % and 2.4 %)."""
@@ -77,8 +67,9 @@ class Peak:
 
 
 def spectral_peak(x: np.ndarray, sample_rate_hz: float, noise: float, min_hz: float = 0.0,
-                  max_hz: float | None = None) -> Peak:
-    """Frequency of the strongest spectral line in [min_hz, max_hz] (Candan 2013), with its stderr."""
+                  max_hz: float | None = None, *, stderr: bool = True) -> Peak:
+    """Frequency of the strongest spectral line in [min_hz, max_hz] (Candan 2013), with its
+    stderr (NaN with ``stderr`` False: not computed)."""
     x = np.asarray(x, dtype=float)
     n = x.size
     X = np.fft.rfft(x - x.mean())
@@ -92,6 +83,9 @@ def spectral_peak(x: np.ndarray, sample_rate_hz: float, noise: float, min_hz: fl
     D = 2 * B - A - C
     r = (A - C) / D
     delta = corr * r.real
+    df = sample_rate_hz / n
+    if not stderr:
+        return Peak(freq_hz=(k + delta) * df, stderr_hz=math.nan, resolution_hz=df)
     # d delta / d x_n = corr * Re(sum_j dr/dX_j exp(-2 pi i j n / N)); the mean removal does not
     # change bins j >= 1, and bin 0 enters only for k = 1.
     grads = np.array([(2 * B - 2 * C), -2 * (A - C), (2 * A - 2 * B)]) / D**2
@@ -199,11 +193,12 @@ def matrix_pencil(x: np.ndarray, sample_rate_hz: float, noise: float, fd_hint_hz
     L = N // 3
     if L < 2 * max_modes + 2:
         raise NotIdentifiable(f"{N} samples are too few for the matrix pencil")
-    Y = hankel(y[: N - L], y[N - L - 1:])  # (N-L) x (L+1)
+    Y = np.lib.stride_tricks.sliding_window_view(y, L + 1)  # (N-L) x (L+1) Hankel matrix
     # right singular vectors and singular values of Y from the eigenvectors of Y^T Y: only the
     # largest 2 max_modes + 2 are needed
     top = min(L + 1, 2 * max_modes + 2)
-    eigval, eigvec = eigh(Y.T @ Y, subset_by_index=[L + 1 - top, L], driver="evr")
+    eigval, eigvec = np.linalg.eigh(Y.T @ Y)
+    eigval, eigvec = eigval[L + 1 - top:], eigvec[:, L + 1 - top:]
     s = np.sqrt(np.clip(eigval[::-1], 0, None))
     threshold = 1.5 * sig * (math.sqrt(N - L) + math.sqrt(L + 1))
     if order is None:

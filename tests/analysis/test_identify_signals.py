@@ -83,12 +83,10 @@ def test_drift_is_found_and_reported(rng):
     x, _ = _pluck(rng, 0.05, 5.6, 40, drift=0.05, duration=4.0)
     d = _decay(x)["decay"]
     assert d["baseline"]["order"] >= 1
-    assert d["baseline"]["change"] == pytest.approx(0.05, abs=0.01)
+    assert d["baseline"]["drift_per_s"] == pytest.approx(0.05 / 4.0, rel=0.1)
     assert abs(d["zeta"] - 0.05) < 4 * d["zeta_stderr"]
 
 
-@pytest.mark.xfail(strict=True, reason="issue 10 miss: at zeta 0.21 the limit cycle is often taken as a second "
-                                      "damped mode (docs/identify.md, the misses)")
 def test_decay_into_a_limit_cycle(rng):
     """A decay that settles into a 10 % limit cycle: a decay row with the true damping, a
     limit_cycle row with the cycle's amplitude and frequency, regime decay_to_limit_cycle."""
@@ -102,6 +100,17 @@ def test_decay_into_a_limit_cycle(rng):
     assert lc["amplitude"] == pytest.approx(0.1, abs=4 * lc["amplitude_stderr"])
     assert lc["frequency_hz"] == pytest.approx(5.6, abs=4 * lc["frequency_stderr_hz"])
     assert ch["oscillation"]["regime"] == "limit_cycle"
+
+
+def test_decay_cancelling_its_limit_cycle_is_one_decay(rng):
+    """A light decay in antiphase with a limit cycle at its frequency: the envelope dips to the
+    noise where the two cancel and rises again, slower than it fell; without an event that is
+    no new pluck (the benchmark's regime failures at 1.59 Hz before the dip test)."""
+    x, _ = _pluck(rng, 0.05, 1.59, 40, lc=0.1, phase=1.0 + math.pi, duration=10.0)
+    ch = _decay(x)
+    assert ch["regime"] == "decay_to_limit_cycle"
+    assert ch["decay"]["n_decays"] == 1
+    assert abs(ch["decay"]["zeta"] - 0.05) < 4 * ch["decay"]["zeta_stderr"]
 
 
 def test_two_periods_identify(rng):
@@ -139,3 +148,52 @@ def test_whitening_is_exact_for_ar1():
     assert np.std(out) == pytest.approx(model.innovation_std, rel=0.02)
     fitted = fit_ar(w[:, 0])
     assert fitted.order >= 1 and fitted.coefficients[0] == pytest.approx(phi, abs=0.05)
+
+
+def test_heavily_damped_decay_with_drift_into_a_limit_cycle(rng):
+    """The hard case of issue 10: zeta 0.31 (over in three periods) with a 5 % drift and a
+    10 % limit cycle: the model holds all three, the decay's estimate is within its errors
+    (which include their correlation with the decay), and the cycle is measured."""
+    for k in range(2):
+        x, _ = _pluck(rng, 0.31, 5.6, 40, drift=0.05, lc=0.1, duration=2.0)
+        ch = _decay(x, [Event(0.3, "pluck", {})] if k else [])
+        d = ch["decay"]
+        assert ch["regime"] == "decay_to_limit_cycle"
+        assert d["baseline"]["order"] >= 1 and d["limit_cycle"] is not None
+        assert abs(d["zeta"] - 0.31) < 4 * d["zeta_stderr"]
+        assert abs(d["fn_hz"] - 5.6) < 4 * d["fn_stderr_hz"]
+        lc = d["limit_cycle"]
+        assert abs(lc["amplitude"] - 0.1) < 4 * lc["amplitude_stderr"]
+        assert {t["component"] for t in d["tests"]} >= {"limit cycle", "linear drift"}
+
+
+def test_no_limit_cycle_or_drift_from_noise(rng):
+    """Pure decays in white and in AR(1) noise: no limit cycle is added (the regime stays a
+    decay) and the tests that keep the model small are reported."""
+    for noise in ("white", "ar1", "white", "ar1"):
+        x, _ = _pluck(rng, 0.21, 5.6, 40, noise=noise, duration=2.0)
+        ch = _decay(x)
+        assert ch["regime"] == "decay"
+        assert ch["decay"]["limit_cycle"] is None
+        assert all(not t["passed"] for t in ch["decay"]["tests"] if t["test"] == "score")
+
+
+def test_other_methods_run_on_the_best_decay_only(make, rng):
+    _, x = make.pluck_train(FS, 12.0, [1.0, 5.0, 9.0], 0.05, 4.0, 0.5, 1.0, 1e-3, rng)
+    ch = _decay(x)
+    ran = [s["index"] for s in ch["segments"] if "error" not in s["decay"]["methods"]["matrix_pencil"]]
+    assert len(ran) == 1 and ch["spectrum"]["segment"] == ran[0]
+    others = [s for s in ch["segments"] if s["index"] != ran[0]]
+    assert all(s["decay"]["methods"]["log_decrement"]["error"].startswith("not run") for s in others)
+    assert ch["decay"]["n_decays"] == 3 and ch["decay"]["method"] == "least_squares"
+
+
+def test_coloured_noise_alone_has_no_segments(rng):
+    """The envelope's floor is measured from the noise's own spectrum: AR(1) noise, whose level
+    above fs/4 reads a third of its std, does not pass for oscillations."""
+    from fpse_lab.analysis.segment import find_segments
+
+    e = rng.standard_normal(60_000)
+    phi = ar1_with_corner(1.0, 50.0, FS).coefficients[0]
+    _, segs = find_segments(ArrayChannel("x_p", "mm", FS, lfilter([1.0], [1.0, -phi], e)))
+    assert segs == ()

@@ -709,6 +709,9 @@ def _yaml_error(source: str, exc: yaml.YAMLError) -> UserError:
     mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
     at = f":{mark.line + 1}:{mark.column + 1}" if mark else ""
     what = getattr(exc, "problem", None) or str(exc)
+    if isinstance(exc, yaml.reader.ReaderError):  # raised before any mark exists: character and offset
+        code = exc.character if isinstance(exc.character, int) else ord(exc.character or "?")
+        what = f"unacceptable character #x{code:04x}: {exc.reason} (character {exc.position + 1} of the file)"
     return UserError(f"{source}{at}: not valid YAML: {_cut(str(what))}")
 
 
@@ -716,7 +719,10 @@ def _load_yaml(text: str, source: str):
     """(the composed node tree, the Python value) of a setup's text, with every size bounded."""
     if len(text) > MAX_SETUP_BYTES:
         raise UserError(f"{source}: {len(text)} characters; a setup file is at most {MAX_SETUP_BYTES} bytes")
-    loader = _Loader(text)
+    try:
+        loader = _Loader(text)
+    except yaml.YAMLError as exc:  # the reader checks every character first
+        raise _yaml_error(source, exc) from None
     try:
         root = loader.get_single_node()
         if root is None:

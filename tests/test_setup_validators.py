@@ -54,19 +54,22 @@ def test_the_setpoint_lies_within_the_limits_and_the_margin_below_the_trip():
 
 
 def test_the_cooler_annulus_has_its_inner_diameter_below_the_outer():
-    assert parse_setup(edit(("inner_diameter_m: 0.139", "inner_diameter_m: 0.15199"))).engine.cooler.inner_diameter_m
+    # outer 0.152 m; an annulus narrower than 0.1 mm (MIN_LENGTH_M) is no annulus
+    assert parse_setup(edit(("inner_diameter_m: 0.139", "inner_diameter_m: 0.1518"))).engine.cooler.inner_diameter_m
+    refused(edit(("inner_diameter_m: 0.139", "inner_diameter_m: 0.15191")), "engine.cooler")
     refused(edit(("inner_diameter_m: 0.139", "inner_diameter_m: 0.152")), "engine.cooler")
     refused(edit(("inner_diameter_m: 0.139", "inner_diameter_m: 0.2")), "engine.cooler")
 
 
 def test_profile_temperatures_lie_within_the_limits_edges_included():
-    assert parse_setup(with_profile("{step: ramp, to_c: 350.0, rate_c_per_min: 10}")).profile[0].to_c == 350.0
+    # tec.limits [0, 350] C with setpoint_margin_c 5 C below the trip: setpoints in [0, 345] C
+    assert parse_setup(with_profile("{step: ramp, to_c: 345.0, rate_c_per_min: 10}")).profile[0].to_c == 345.0
     assert parse_setup(with_profile("{step: ramp, to_c: 0.0, rate_c_per_min: 10}")).profile[0].to_c == 0.0
-    for outside in (350.01, -0.01):
+    for outside in (345.01, -0.01):
         refused(with_profile(f"{{step: ramp, to_c: {outside}, rate_c_per_min: 10}}"), "profile")
-    sweep = parse_setup(with_profile("{step: sweep, temperatures_c: '0:350:8'}")).profile[0]
-    assert sweep.temperatures_c == [0.0, 50.0, 100.0, 150.0, 200.0, 250.0, 300.0, 350.0]
-    refused(with_profile("{step: sweep, temperatures_c: '100:350.5:2'}"), "profile")
+    sweep = parse_setup(with_profile("{step: sweep, temperatures_c: '0:345:4'}")).profile[0]
+    assert sweep.temperatures_c == [0.0, 115.0, 230.0, 345.0]
+    refused(with_profile("{step: sweep, temperatures_c: '100:345.5:2'}"), "profile")
     refused(with_profile("{step: sweep, temperatures_c: [100, -1]}"), "profile")
 
 
@@ -87,9 +90,9 @@ def test_a_calibration_is_a_table_or_a_file_with_as_many_volts_as_gaps():
     table = TEXT[start:TEXT.index("\n\ntec:")]
     neither = TEXT.replace(table, "")
     refused(neither, "sensor.calibration")
-    four = "    gap_m: [0.003, 0.004, 0.005, 0.006]\n    volts: [3.7, 2.4, 1.6, 1.1]"
+    four = "    gap_m: [0.003, 0.005, 0.007, 0.009]\n    volts: [3.7, 2.0, 1.2, 0.8]"  # the standoff 6 mm inside
     assert len(parse_setup(TEXT.replace(table, four)).sensor.calibration.gap_m) == 4
-    refused(TEXT.replace(table, "    gap_m: [0.004, 0.005, 0.006]\n    volts: [2.4, 1.6, 1.1]"), "sensor.calibration")
+    refused(TEXT.replace(table, "    gap_m: [0.005, 0.007, 0.009]\n    volts: [2.0, 1.2, 0.8]"), "sensor.calibration")
 
 
 def test_positive_fields_refuse_zero_and_non_negative_ones_refuse_less():
@@ -133,7 +136,7 @@ def test_temperatures_must_be_finite(text):
 
 def test_setup_errors_name_the_source_the_key_and_the_value():
     assert refused(edit(("  sample_rate_hz: 1000", "  sample_rate_hz: 1000\n  smaple_rate: 3")),
-                   "sensor.smaple_rate").endswith("sensor.smaple_rate: unknown key")
+                   "sensor.smaple_rate").endswith("sensor.smaple_rate: unknown key (did you mean 'sample_rate_hz'?)")
     assert refused(TEXT.replace("  standoff_m: 0.006          # on the far side of the optical peak\n", ""),
                    "sensor.standoff_m").endswith("sensor.standoff_m: missing key")
     message = refused(edit(("mean_pressure_pa: 101500", "mean_pressure_pa: lots")), "engine.mean_pressure_pa")
@@ -141,7 +144,7 @@ def test_setup_errors_name_the_source_the_key_and_the_value():
     two = edit(("mean_pressure_pa: 101500", "mean_pressure_pa: lots"), ("gas_density_kg_m3: 1.0", "gas_density_kg_m3: -1"))
     assert refused(two, "engine").endswith(" (and 1 more)")
     assert refused(with_profile("{step: ramp, to_c: 500, rate_c_per_min: 10}"), "profile")
-    with pytest.raises(UserError, match=r"^<setup>: "):  # no file named: the text is the source
+    with pytest.raises(UserError, match=r"^<setup>:1:8: not valid YAML"):  # no file named: the text is the source
         parse_setup("name: [")
 
 
@@ -155,8 +158,6 @@ def test_text_that_is_no_setup_says_where_and_what():
     assert control.startswith("s.yaml: not valid YAML: unacceptable character #x0007") and "None" not in control
 
 
-@pytest.mark.xfail(strict=True, reason="the YAML reader's error text spans two lines (main); on the robust branch "
-                                       "its ReaderError escapes as a traceback; reported, issue 11")
 def test_a_control_character_in_a_setup_is_a_one_line_error():
     refused("name: bell\x07\n", "not valid YAML")
 

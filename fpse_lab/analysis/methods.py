@@ -232,7 +232,8 @@ def decay_model(x: np.ndarray, sample_rate_hz: float, *, noise: float | None = N
     return DecayModel(y, fs, k, noise, peak, region, fit, tuple(fitted), tuple(tests))
 
 
-SECONDARY = ("matrix_pencil", "log_decrement", "hilbert", "half_power")
+# log_decrement (the thesis's method, a few ms) runs on every decay; these on the best-determined one only
+SECONDARY = ("matrix_pencil", "hilbert", "half_power")
 REFIT_STEPS = 2
 NOT_RUN = "not run: least squares held (the other methods run on the best-determined decay)"
 
@@ -301,15 +302,16 @@ def _analysis(dm: DecayModel, max_modes: int, secondary: bool) -> DecayAnalysis:
     model_noise = fit.noise if fit is not None else white(dm.noise_guess)
     pencil = ld = bb = hp = None
     secondary = secondary or fit is None
+    if fit is not None:
+        main = fit.mode(primary_mode(fit, t[-1], region))
+        clean = y - _others(fit, t, region)
+    else:
+        main, clean = None, y - np.median(y)
     if secondary:
         peak = _peak(y, fs, dm.noise_guess)[0]
         pencil = attempt("matrix_pencil", _pencil, y, fs, model_noise, dm.noise_guess, peak.freq_hz, max_modes, fit, t)
-        if fit is not None:
-            main = fit.mode(primary_mode(fit, t[-1], region))
-            clean = y - _others(fit, t, region)
-        else:
-            main, clean = None, y - np.median(y)
-        ld = attempt("log_decrement", log_decrement, clean, fs, model_noise.std, peak.freq_hz)
+    ld = attempt("log_decrement", log_decrement, clean, fs, model_noise.std, peak.freq_hz if secondary else main.fd_hz)
+    if secondary:
         if main is not None and not (main.zeta < 0.2 and main.fd_hz * t[-1] >= 6):
             errors["hilbert"] = (f"not run: FREEVIB needs six periods and zeta below 0.2 "
                                  f"(zeta {main.zeta:.3g}, {main.fd_hz * t[-1]:.1f} periods)")

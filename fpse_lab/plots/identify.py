@@ -246,6 +246,8 @@ def _plot_spectrum(ax, d, record, k, unit) -> None:
     top = 4 * (d.fn_hz or f[-1] / 4)
     show = (f > 0) & (f <= top)
     ax.semilogy(f[show], X[show], color="0.3", lw=0.8)
+    if d.fd_hz:
+        ax.axvline(d.fd_hz, color="C0", lw=0.8, ls=":", label=f"f_d {num(d.fd_hz, 4)} Hz ({d.method})")
     spectrum_peak = None
     for name in ("half_power",):
         hp = d.methods.get(name)

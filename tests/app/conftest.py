@@ -49,33 +49,42 @@ def config2_run(tmp_path_factory):
 def write_sweep(path: Path, events: bool = True, seed: int = 7) -> Path:
     """A sweep run file as the acquisition writes one: at each temperature step the TEC settles
     (a ``sweep_point`` event when stable), then PLUCKS free decays of a 5.6 Hz piston whose zeta
-    is ``true_zeta(T)``; the TEC stream polls the hot end at 2 Hz with 0.05 °C noise."""
+    is ``true_zeta(T)``; the last decay of a step rings on through the next step's settling, as a
+    piston does, and the hot end moves to the next step only at the end of the settling (the
+    ramp starts once the decay has rung out). The TEC stream polls the hot end at 2 Hz with
+    0.05 °C noise."""
     from fpse_lab.runs.writer import RunWriter
 
     rng = np.random.default_rng(seed)
     wn = 2 * math.pi * FN_HZ
-    x_parts, t_parts, tec_t, tec_v, docs_events = [], [], [], [], []
-    t_now = 0.0
+    x_parts, t_parts, docs_events, changes = [], [], [], []  # changes: when the hot end reaches each step
+    t_now, ringing = 0.0, None  # ringing: (release time, zeta) of the decay still under way
+
+    def free(tt, release, zeta):
+        s, wd = zeta * wn, wn * math.sqrt(1 - zeta**2)
+        u = tt - release
+        return 2e-3 * np.exp(-s * u) * (np.cos(wd * u) + s / wd * np.sin(wd * u))
+
     for i, temp in enumerate(STEPS_C):
         n = int(SETTLE_S * FS_HZ)
-        t_parts.append(t_now + np.arange(n) / FS_HZ)
-        x_parts.append(np.zeros(n))
+        tt = t_now + np.arange(n) / FS_HZ
+        t_parts.append(tt)
+        x_parts.append(free(tt, *ringing) if ringing else np.zeros(n))
+        changes.append(t_now + SETTLE_S - 0.05 if i else -math.inf)  # after the last decay rang out
         if events:
-            docs_events.append({"kind": "event", "time_s": t_now + 0.5, "event": "sweep_point",
+            docs_events.append({"kind": "event", "time_s": t_now + SETTLE_S - 0.05, "event": "sweep_point",
                                 "detail": {"index": i, "setpoint_c": temp, "plucks": PLUCKS}})
         t_now += SETTLE_S
-        zeta = true_zeta(temp)
-        s, wd = zeta * wn, wn * math.sqrt(1 - zeta**2)
         for _ in range(PLUCKS):
             n = int(DECAY_S * FS_HZ)
-            tt = np.arange(n) / FS_HZ
-            t_parts.append(t_now + tt)
-            x_parts.append(2e-3 * np.exp(-s * tt) * (np.cos(wd * tt) + s / wd * np.sin(wd * tt)))
+            tt = t_now + np.arange(n) / FS_HZ
+            ringing = (t_now, true_zeta(temp))
+            t_parts.append(tt)
+            x_parts.append(free(tt, *ringing))
             docs_events.append({"kind": "event", "time_s": t_now, "event": "pluck", "detail": {"amplitude_m": 2e-3}})
             t_now += DECAY_S
-        k = np.arange(int((SETTLE_S + PLUCKS * DECAY_S) * 2))
-        tec_t.append(t_now - SETTLE_S - PLUCKS * DECAY_S + 0.25 + k / 2)
-        tec_v.append(temp + 0.05 * rng.standard_normal(k.size))
+    tec_t = 0.25 + np.arange(int(t_now * 2)) / 2
+    tec_v = np.array(STEPS_C)[np.searchsorted(changes, tec_t) - 1] + 0.05 * rng.standard_normal(tec_t.size)
     t = np.concatenate(t_parts)
     x = np.concatenate(x_parts) + 5e-6 * rng.standard_normal(t.size)
     setup_text = CONFIG2.read_text()
@@ -89,7 +98,7 @@ def write_sweep(path: Path, events: bool = True, seed: int = 7) -> Path:
             "tec": {"sample_rate_hz": None, "attrs": {},
                     "fields": {"temperature_c": {"units": "degC", "dtype": f64, "description": "hot end"}}}}})
         w({"kind": "block", "stream": "channels", "time": t, "data": {"x_p": x}})
-        w({"kind": "block", "stream": "tec", "time": np.concatenate(tec_t), "data": {"temperature_c": np.concatenate(tec_v)}})
+        w({"kind": "block", "stream": "tec", "time": tec_t, "data": {"temperature_c": tec_v}})
         for e in docs_events:
             w(e)
         w({"kind": "stop", "time": "2026-01-01T00:01:00+00:00", "status": "complete", "reason": ""})

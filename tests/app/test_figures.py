@@ -1,6 +1,7 @@
 """The report figures have their parts: panels, axis labels with units, lines and captions."""
 
 import io
+import re
 import numpy as np
 
 import fpse_lab as fl
@@ -43,8 +44,9 @@ def test_identify_report_one_row_per_decay(sweep_result):
         assert t.max() - d.t_start_s < 0.8 * (d.t_end_s - d.t_start_s) + 0.5
     titles = [ax.get_title() for sub in subs for ax in sub.axes]
     assert len(fig.axes) == 8 and not any("Hilbert" in t for t in titles)  # left out where it does not apply
-    assert "above 10 x noise" in rows[0][1].methods["hilbert"].error  # and the text says why
-    assert "no Hilbert backbone for segment 0: only" in sweep_result.text()
+    why = rows[0][1].methods["hilbert"].error  # and the text says why
+    assert why and re.search(rf"no Hilbert backbone for segments? (\d+, )*{rows[0][1].segment}\b[^\n]*: {re.escape(why)}",
+                             sweep_result.text())
     fig.savefig(io.BytesIO(), format="png", dpi=60)
 
 

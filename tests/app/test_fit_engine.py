@@ -108,8 +108,9 @@ def test_a_millimetre_channel_is_converted_and_volts_are_refused(config2, fitted
     s, text, p = config2
     ch, events = record(replace(p, f_l=1.2, phi=0.30), scale=1e-3, units="mm")
     f = fl.fit_engine(Run({"x_p": ch}, events, text), identified(units="mm"))
-    assert f.parameters["gas_stiffness_factor"].value == pytest.approx(
-        fitted.parameters["gas_stiffness_factor"].value, rel=1e-6)
+    # the same fit in other units: equal to far within its own uncertainty (a hundredth of it: the optimiser's tolerance)
+    same, ref = f.parameters["gas_stiffness_factor"], fitted.parameters["gas_stiffness_factor"]
+    assert abs(same.value - ref.value) < 1e-2 * ref.stderr and same.stderr == pytest.approx(ref.stderr, rel=1e-3)
     volts, events = record(p, units="V")
     with pytest.raises(fl.UserError, match=r"^synthetic.h5: channel 'x_p' is in 'V', not a displacement") as err:
         fl.fit_engine(Run({"x_p": volts}, events, text), identified(units="V"))

@@ -906,9 +906,11 @@ def _oscillates(m: ModeEstimate, duration: float) -> bool:
 
 def primary_mode(fit: StructuredFit, duration: float, region=None) -> int:
     """The main mode: of the oscillating damped modes (inside the spectral peak region, if
-    any is), the one with the largest amplitude at the release. Other components may be
-    anything that improves the fit (an overdamped displacer is a pair of real exponentials, the
-    zeta -> 1 limit of the model); they are nuisance terms."""
+    any is), the one that carries the most of the signal's energy over the record,
+    A^2 (1 - e^(-2 sigma T)) / (2 sigma): the mode that rings, not a heavily damped one that
+    is larger only at the release (a pluck's transient through the displacer's coupling).
+    Other components may be anything that improves the fit (an overdamped displacer is a pair
+    of real exponentials, the zeta -> 1 limit of the model); they are nuisance terms."""
     n = fit.structure.n_modes
     if n == 1:
         return 0
@@ -924,8 +926,17 @@ def _primary(fit: StructuredFit, n: int, duration: float, region) -> int:
     ok = [_oscillates(m, duration) for m in modes]
     inside = [o and (region is None or _in_region(m, region)) for m, o in zip(modes, ok)]
     pool = inside if any(inside) else ok
-    amps = [fit.amplitude(i)[0] if pool[i] else -1.0 for i in range(n)]
-    return int(np.argmax(amps))
+    energy = [_energy(fit.amplitude(i)[0], modes[i].sigma_per_s, duration) if pool[i] else -1.0 for i in range(n)]
+    return int(np.argmax(energy))
+
+
+def _energy(amplitude: float, sigma: float, duration: float) -> float:
+    """Integral of (A e^(-sigma t))^2 over [0, duration]; -1 for an amplitude that is not a number."""
+    if not math.isfinite(amplitude) or not math.isfinite(sigma):
+        return -1.0
+    x = 2 * sigma * duration
+    factor = duration if abs(x) < 1e-9 else -math.expm1(-x) / (2 * sigma) if x > -700 else math.inf
+    return amplitude**2 * factor
 
 
 def _others(fit: StructuredFit, t: np.ndarray, region=None) -> np.ndarray:

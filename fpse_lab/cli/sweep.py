@@ -47,6 +47,9 @@ def add_parser(sub) -> None:
                    help=f"ramp rate between temperatures, C per minute (default {SWEEP_RATE_C_PER_MIN:g})")
     p.add_argument("--timeout", type=positive, default=SWEEP_TIMEOUT_S, metavar="S",
                    help=f"fail if a temperature is not stable after this many seconds (default {SWEEP_TIMEOUT_S:g})")
+    p.add_argument("--amplitude", type=positive, default=0.002, metavar="M",
+                   help="simulated rig: piston displacement at each release, m (default 0.002); on the lab rig "
+                        "you pluck by hand")
     add_run_arguments(p)
     p.set_defaults(func=cmd_sweep)
 
@@ -58,4 +61,5 @@ def cmd_sweep(args) -> int:
     setup = load_setup(args.setup)
     return run(args, lambda opts: sweep(setup, args.temperatures, opts, plucks=args.plucks,
                                         settle_within_c=args.settle_within, settle_for_s=args.settle_for,
-                                        rate_c_per_min=args.rate, timeout_s=args.timeout), "sweep")
+                                        rate_c_per_min=args.rate, timeout_s=args.timeout,
+                                        amplitude_m=args.amplitude), "sweep")

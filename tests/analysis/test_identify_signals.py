@@ -179,12 +179,18 @@ def test_no_limit_cycle_or_drift_from_noise(rng):
 
 
 def test_other_methods_run_on_the_best_decay_only(make, rng):
+    """Matrix pencil, Hilbert and half-power run on the best-determined decay only; the log
+    decrement (the thesis's method, cheap) on every decay."""
     _, x = make.pluck_train(FS, 12.0, [1.0, 5.0, 9.0], 0.05, 4.0, 0.5, 1.0, 1e-3, rng)
     ch = _decay(x)
     ran = [s["index"] for s in ch["segments"] if "error" not in s["decay"]["methods"]["matrix_pencil"]]
     assert len(ran) == 1 and ch["spectrum"]["segment"] == ran[0]
     others = [s for s in ch["segments"] if s["index"] != ran[0]]
-    assert all(s["decay"]["methods"]["log_decrement"]["error"].startswith("not run") for s in others)
+    assert all(s["decay"]["methods"][m]["error"].startswith("not run") for s in others
+               for m in ("matrix_pencil", "hilbert", "half_power"))
+    for s in ch["segments"]:
+        ld = s["decay"]["methods"]["log_decrement"]
+        assert "error" not in ld and abs(ld["zeta"] - 0.05) < 5 * ld["zeta_stderr"]
     assert ch["decay"]["n_decays"] == 3 and ch["decay"]["method"] == "least_squares"
 
 

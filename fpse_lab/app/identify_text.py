@@ -114,7 +114,8 @@ def _methods(d: Decay) -> list[str]:
     out = [f"  {'method':<{METHOD_WIDTH}}{'zeta':>24}{'fn [Hz]':>24}{'fd [Hz]':>24}"]
     for name, m in d.methods.items():
         if m.error:
-            out.append(f"  {name:<{METHOD_WIDTH}}  not used: {m.error}")
+            said = m.error if m.error.startswith("not run") else f"not used: {m.error}"
+            out.append(f"  {name:<{METHOD_WIDTH}}  {said}")
         else:
             out.append(f"  {name:<{METHOD_WIDTH}}{pm(m.zeta, m.zeta_stderr):>24}{pm(m.fn_hz, m.fn_stderr_hz):>24}"
                        f"{pm(m.fd_hz, m.fd_stderr_hz):>24}")

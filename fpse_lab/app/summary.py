@@ -66,7 +66,7 @@ def summary(*inputs, calibration=None, sensitivity_v_per_m: float | None = None)
 
     Parameters
     ----------
-    *inputs : str, path-like, Run or IdentifyResult
+    *inputs : str, path-like, Run or IdentifyResult (or lists of them)
         Run files, CSV exports, folders or glob patterns (or already identified results).
     calibration, sensitivity_v_per_m
         As for ``identify``: convert voltage channels to displacement.
@@ -87,7 +87,8 @@ def summary(*inputs, calibration=None, sensitivity_v_per_m: float | None = None)
     >>> s.onset["reached"], s.onset["ci_c"], s.model_onset_c  # doctest: +SKIP
     (False, [315.0, None], None)
     """
-    results, errors, setups = _results(inputs, calibration, sensitivity_v_per_m)
+    flat = [x for item in inputs for x in (item if isinstance(item, (list, tuple)) else (item,))]  # summary([a, b]) too
+    results, errors, setups = _results(flat, calibration, sensitivity_v_per_m)
     if not results:
         raise UserError("; ".join(errors) if errors else "summary needs at least one run or CSV export")
     rows, events = [], {}

@@ -198,7 +198,8 @@ def _plot_log_decrement(ax, d, k, unit) -> None:
     ld = d.methods.get("log_decrement")
     pairs = ld.data.get("pairs") if ld and not ld.error else None
     if not pairs or not pairs.get("height"):
-        ax.text(0.5, 0.5, f"not used:\n{ld.error if ld else 'not run'}", ha="center", va="center",
+        why = ld.error if ld else "not run"
+        ax.text(0.5, 0.5, why if why.startswith("not run") else f"not used:\n{why}", ha="center", va="center",
                 wrap=True, fontsize=8, transform=ax.transAxes)
         return
     h = np.array(pairs["height"], dtype=float) * k

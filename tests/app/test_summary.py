@@ -34,6 +34,12 @@ def test_rows_steps_and_weighted_means(sweep_summary):
         assert st["zeta"] == pytest.approx(sum(wi * r["zeta"] for wi, r in zip(w, members)) / sum(w), rel=1e-12)
 
 
+def test_inputs_may_come_as_a_list(sweep_result, sweep_summary):
+    """fl.summary(["a.h5", "b.h5"]) as the README writes it, the same as fl.summary("a.h5", "b.h5")."""
+    listed = fl.summary([sweep_result.source])
+    assert [r["zeta"] for r in listed.rows] == pytest.approx([r["zeta"] for r in sweep_summary.rows], rel=1e-9)
+
+
 def test_measured_onset_of_the_sweep(sweep_summary):
     o = sweep_summary.onset
     assert set(o) >= {"hot_end_c", "ci_c", "method", "reached"}

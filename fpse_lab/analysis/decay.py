@@ -391,8 +391,17 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
     if not converged or not np.all(np.isfinite(theta)):
         raise NotIdentifiable(f"least squares did not converge in {max_nfev} evaluations")
     k = st.n_modes
-    flipped = np.any(theta[1:2 * k:2] < 0) or (st.sustained and theta[2 * k] < 0)
-    theta[1:2 * k:2] = np.abs(theta[1:2 * k:2])  # omega -> -omega with b -> -b is the same signal
+    # Above the samples' Nyquist frequency a mode is its alias: at the sample times it is the
+    # same signal (a mode at the block-mean rate is a slow exponential, not a fast mode whose
+    # amplitude the block means' gain would blow up). Fold every omega into [0, pi / dt].
+    folded = theta.copy()
+    if n > 2 and k:
+        dt = (t[-1] - t[0]) / (n - 1)
+        if dt > 0 and abs((t[1] - t[0]) - dt) <= 1e-6 * dt:
+            band = math.pi / dt
+            folded[1:2 * k:2] = np.abs(np.mod(theta[1:2 * k:2] + band, 2 * band) - band)
+    flipped = bool(np.any(folded[1:2 * k:2] != theta[1:2 * k:2]) or (st.sustained and theta[2 * k] < 0))
+    theta = folded  # (omega -> -omega with b -> -b is the same signal)
     if st.sustained:
         theta[2 * k] = abs(theta[2 * k])
     if flipped:

@@ -154,8 +154,8 @@ class DecayAnalysis:
 
     @property
     def primary(self) -> int:
-        """Index of the fit's main mode (see ``primary_mode``)."""
-        return primary_mode(self.fit, self.n_samples / self.sample_rate_hz, self.peak_region_hz)
+        """Index of the fit's reported mode (see ``reported_mode``)."""
+        return reported_mode(self.fit, self.n_samples / self.sample_rate_hz, self.peak_region_hz)
 
     def mode(self, method: str) -> ModeEstimate | None:
         if method == "least_squares":
@@ -303,13 +303,15 @@ def _analysis(dm: DecayModel, max_modes: int, secondary: bool) -> DecayAnalysis:
     pencil = ld = bb = hp = None
     secondary = secondary or fit is None
     if fit is not None:
-        main = fit.mode(primary_mode(fit, t[-1], region))
-        clean = y - _others(fit, t, region)
+        i_main = reported_mode(fit, t[-1], region)
+        main = fit.mode(i_main)
+        clean = y - _others(fit, t, region, i_main)
     else:
         main, clean = None, y - np.median(y)
     if secondary:
         peak = _peak(y, fs, dm.noise_guess)[0]
-        pencil = attempt("matrix_pencil", _pencil, y, fs, model_noise, dm.noise_guess, peak.freq_hz, max_modes, fit, t)
+        pencil = attempt("matrix_pencil", _pencil, y, fs, model_noise, dm.noise_guess, peak.freq_hz, max_modes, fit, t,
+                         region)
     ld = attempt("log_decrement", log_decrement, clean, fs, model_noise.std, peak.freq_hz if secondary else main.fd_hz)
     if secondary:
         if main is not None and not (main.zeta < 0.2 and main.fd_hz * t[-1] >= 6):
@@ -904,30 +906,41 @@ def _oscillates(m: ModeEstimate, duration: float) -> bool:
     return -0.9 < m.zeta < 0.9 and m.fd_hz * duration >= 1 and m.fd_stderr_hz < 0.2 * m.fd_hz
 
 
-def primary_mode(fit: StructuredFit, duration: float, region=None) -> int:
+def primary_mode(fit: StructuredFit, duration: float, region=None, by: str = "amplitude") -> int:
     """The main mode: of the oscillating damped modes (inside the spectral peak region, if
-    any is), the one that carries the most of the signal's energy over the record,
-    A^2 (1 - e^(-2 sigma T)) / (2 sigma): the mode that rings, not a heavily damped one that
-    is larger only at the release (a pluck's transient through the displacer's coupling).
-    Other components may be anything that improves the fit (an overdamped displacer is a pair
-    of real exponentials, the zeta -> 1 limit of the model); they are nuisance terms."""
+    any is), the one with the largest amplitude at the release (``by="amplitude"``: what the
+    model selection builds on) or the one that carries the most of the signal's energy over
+    the record, A^2 (1 - e^(-2 sigma T)) / (2 sigma) (``by="energy"``: the mode that is
+    reported, see ``reported_mode``). Other components may be anything that improves the fit
+    (an overdamped displacer is a pair of real exponentials, the zeta -> 1 limit of the model);
+    they are nuisance terms."""
     n = fit.structure.n_modes
     if n == 1:
         return 0
     memo = fit.__dict__.setdefault("_primary", {})  # a fit is frozen: its main mode is computed once
-    key = (duration, region)
+    key = (duration, region, by)
     if key not in memo:
-        memo[key] = _primary(fit, n, duration, region)
+        memo[key] = _primary(fit, n, duration, region, by)
     return memo[key]
 
 
-def _primary(fit: StructuredFit, n: int, duration: float, region) -> int:
+def reported_mode(fit: StructuredFit, duration: float, region=None) -> int:
+    """The mode a decay reports: the one that rings longest with the most energy, not a heavily
+    damped one that is larger only at the release (a pluck's transient through the displacer's
+    coupling, as in a sweep of config2)."""
+    return primary_mode(fit, duration, region, by="energy")
+
+
+def _primary(fit: StructuredFit, n: int, duration: float, region, by: str) -> int:
     modes = [fit.mode(i) for i in range(n)]
     ok = [_oscillates(m, duration) for m in modes]
     inside = [o and (region is None or _in_region(m, region)) for m, o in zip(modes, ok)]
     pool = inside if any(inside) else ok
-    energy = [_energy(fit.amplitude(i)[0], modes[i].sigma_per_s, duration) if pool[i] else -1.0 for i in range(n)]
-    return int(np.argmax(energy))
+    if by == "energy":
+        score = [_energy(fit.amplitude(i)[0], modes[i].sigma_per_s, duration) if pool[i] else -1.0 for i in range(n)]
+    else:
+        score = [fit.amplitude(i)[0] if pool[i] else -1.0 for i in range(n)]
+    return int(np.argmax(score))
 
 
 def _energy(amplitude: float, sigma: float, duration: float) -> float:
@@ -939,10 +952,10 @@ def _energy(amplitude: float, sigma: float, duration: float) -> float:
     return amplitude**2 * factor
 
 
-def _others(fit: StructuredFit, t: np.ndarray, region=None) -> np.ndarray:
-    """The fitted model without its main mode and its offset: drift, other modes, limit cycle."""
+def _others(fit: StructuredFit, t: np.ndarray, region=None, i: int | None = None) -> np.ndarray:
+    """The fitted model without its main mode (or mode ``i``) and its offset: drift, other modes, limit cycle."""
     st = fit.structure
-    i = primary_mode(fit, t[-1], region)
+    i = primary_mode(fit, t[-1], region) if i is None else i
     beta = fit.beta.copy()
     j = st.baseline_order + 1 + 2 * i
     beta[j:j + 2] = 0.0
@@ -963,8 +976,25 @@ def _residual_modes(t, fit: StructuredFit, fs: float, noise: float, main: ModeEs
     return [(f * sigma, w) for f in (1 / 3, 1.0, 3.0)]
 
 
+def _main_first(modes: tuple, duration: float, region) -> tuple:
+    """The pencil's modes with its main one first, chosen as ``reported_mode`` chooses: of the
+    oscillating modes (in the spectral peak region, if any is) the one with the most energy over
+    the record (a growing pole counted as sustained), not the largest at the release."""
+    if len(modes) < 2:
+        return modes
+    ok = [_oscillates(m.mode, duration) for m in modes]
+    inside = [o and (region is None or _in_region(m.mode, region)) for m, o in zip(modes, ok)]
+    pool = inside if any(inside) else ok
+    if not any(pool):
+        return modes
+    score = [_energy(m.amplitude, max(m.mode.sigma_per_s, 0.0), duration) if pool[i] else -1.0
+             for i, m in enumerate(modes)]
+    i = int(np.argmax(score))
+    return (modes[i],) + modes[:i] + modes[i + 1:]
+
+
 def _pencil(y, fs, model_noise: NoiseModel, noise: float, fd_hint: float, max_modes: int,
-            fit: StructuredFit | None, t: np.ndarray) -> Pencil:
+            fit: StructuredFit | None, t: np.ndarray, region=None) -> Pencil:
     """The matrix pencil of the record (prewhitened when the noise is coloured: an AR filter
     maps every exponential onto itself, times a constant, and the noise onto white innovations,
     so the poles are those of the record), its main mode's error the Cramer-Rao bound at its
@@ -974,6 +1004,7 @@ def _pencil(y, fs, model_noise: NoiseModel, noise: float, fd_hint: float, max_mo
     else:
         p = matrix_pencil(whiten(y, model_noise)[model_noise.order:], fs, model_noise.innovation_std, fd_hint,
                           max_modes=max_modes)
+    p = replace(p, modes=_main_first(p.modes, t[-1] if t.size else 0.0, region))
     if fit is None:
         return p
     st = fit.structure

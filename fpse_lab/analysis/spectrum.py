@@ -165,7 +165,7 @@ class PencilMode:
 
 @dataclass(frozen=True)
 class Pencil:
-    modes: tuple[PencilMode, ...]  # largest amplitude first
+    modes: tuple[PencilMode, ...]  # largest amplitude first (identify puts its main mode first)
     offset: float
     order: int  # number of exponentials kept (two per mode, one per real pole)
     decimation: int

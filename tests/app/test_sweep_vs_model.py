@@ -18,15 +18,23 @@ from fpse_lab.model.linear import modes
 from .conftest import CONFIG2
 
 
-@pytest.fixture(scope="module")
-def small_plucks(tmp_path_factory):
+def _sweep(folder, amplitude_m: float):
     from fpse_lab.app.recording import RunOptions, sweep
 
-    out = tmp_path_factory.mktemp("sweep") / "small.h5"
+    out = folder / "sweep.h5"
     setup = fl.load_setup(CONFIG2)  # the rig starts settled at the setup's 315 C
-    outcome = sweep(setup, [315.0, 272.0], RunOptions(output=out, pace=False), plucks=2, amplitude_m=0.0005)
+    outcome = sweep(setup, [315.0, 272.0], RunOptions(output=out, pace=False), plucks=2, amplitude_m=amplitude_m)
     assert outcome.status == "complete", outcome
     return setup, fl.summary(out)
+
+
+def _piston(setup, hot_end_c: float):
+    return next(m for m in modes(engine_params(setup.engine, hot_temperature_k=hot_end_c + 273.15)) if m.name == "piston")
+
+
+@pytest.fixture(scope="module")
+def small_plucks(tmp_path_factory):
+    return _sweep(tmp_path_factory.mktemp("small"), 0.0005)
 
 
 def test_each_step_agrees_with_the_linearised_engine(small_plucks):
@@ -41,8 +49,21 @@ def test_each_step_agrees_with_the_linearised_engine(small_plucks):
     z = []
     for step in summary.steps:
         assert step["n_decays"] == 2 and abs(step["hot_end_c"] - step["setpoint_c"]) < 1.0
-        piston = next(m for m in modes(engine_params(setup.engine, hot_temperature_k=step["hot_end_c"] + 273.15))
-                      if m.name == "piston")
+        piston = _piston(setup, step["hot_end_c"])
         z += [(step["zeta"] - piston.damping_ratio) / step["zeta_stderr"],
               (step["fn_hz"] - piston.natural_frequency_hz) / step["fn_stderr_hz"]]
     assert max(map(abs, z)) < 4 and sum(v * v for v in z) < chi2.ppf(0.999, len(z)), z
+
+
+def test_every_decay_of_a_default_sweep_is_the_piston_mode(tmp_path):
+    """With the default 2 mm plucks the release also excites a heavily damped 8 Hz transient
+    (zeta 0.8) that is larger than the piston's mode for its first tens of ms; every decay
+    still reports the piston's mode: within the documented amplitude bias of the
+    linearisation (f_n +0.15 %, zeta +0.5 %), here allowed 1 % and 3 %."""
+    setup, summary = _sweep(tmp_path, 0.002)
+    assert len(summary.rows) == 4
+    for row in summary.rows:
+        piston = _piston(setup, row["hot_end_c"])
+        assert row["regime"] == "decay"
+        assert abs(row["fn_hz"] / piston.natural_frequency_hz - 1) < 0.01, row
+        assert abs(row["zeta"] / piston.damping_ratio - 1) < 0.03, row

@@ -1,0 +1,52 @@
+"""The helpers of analysis/methods.py and decay.py that choose what a decay reports."""
+
+import pytest
+
+
+def test_the_reported_mode_is_the_one_that_rings_not_the_largest_at_the_release():
+    """A sweep of config2 fitted the piston (5.30 Hz, zeta 0.218, 2.85 mm) beside the release's
+    heavily damped transient (8.22 Hz, zeta 0.80, 3.24 mm), both in the spectral peak region
+    [0, 10.1] Hz: the largest at the release is the transient, the mode with the most energy
+    over the 2.3 s record is the piston's, and that one is reported."""
+    import math
+    from types import SimpleNamespace
+
+    from fpse_lab.analysis.methods import primary_mode, reported_mode
+    from fpse_lab.analysis.modal import ModeEstimate
+
+    def mode(fd, zeta):
+        wn = 2 * math.pi * fd / math.sqrt(1 - zeta**2)
+        return ModeEstimate.from_sigma_omega(zeta * wn, 2 * math.pi * fd, [[1e-6, 0], [0, 1e-6]])
+
+    modes = [mode(5.30, 0.218), mode(8.22, 0.80)]
+    amplitudes = [2.85e-3, 3.24e-3]
+    fit = SimpleNamespace(structure=SimpleNamespace(n_modes=2), mode=lambda i: modes[i],
+                          amplitude=lambda i: (amplitudes[i], 1e-6, 0.0))
+    region = (0.0, 10.1)
+    assert primary_mode(fit, 2.3, region) == 1  # by amplitude: the transient
+    assert reported_mode(fit, 2.3, region) == 0  # by energy: the piston
+    # energy = A^2 (1 - exp(-2 sigma T)) / (2 sigma): the piston's is 7 times the transient's
+    energy = [a**2 * -math.expm1(-2 * m.sigma_per_s * 2.3) / (2 * m.sigma_per_s) for a, m in zip(amplitudes, modes)]
+    assert energy[0] > 5 * energy[1]
+
+
+def test_a_mode_above_the_nyquist_frequency_is_folded_to_its_alias():
+    """At samples dt apart, a mode at omega and at 2 pi / dt - omega are the same signal; the fit
+    reports the one inside [0, pi / dt] (started at the aliased frequency, it would otherwise
+    report a fast mode that the samples cannot see)."""
+    import math
+
+    import numpy as np
+
+    from fpse_lab.analysis.decay import Structure, fit_structure
+
+    dt = 1 / 72.0
+    t = np.arange(500) * dt
+    wd, sigma = 2 * math.pi * 1.5, 3.1
+    y = 3e-3 * np.exp(-sigma * t) * np.cos(wd * t) + 2e-3 * np.exp(-2 * t) * np.cos(5.0 * t)
+    y += 1e-6 * np.random.default_rng(1).standard_normal(t.size)
+    alias = 2 * math.pi / dt - 5.0
+    fit = fit_structure(t, y, [sigma, wd, 2.0, alias], Structure(0, 2, False))
+    omegas = sorted(fit.theta[1:4:2])
+    assert all(0 <= w <= math.pi / dt for w in omegas)
+    assert omegas[0] == pytest.approx(5.0, rel=0.02) and omegas[1] == pytest.approx(wd, rel=1e-3)

@@ -31,6 +31,7 @@ from ..analysis import fit
 from ..errors import UserError
 from ..jsonio import plain
 from ..model import engine
+from .text import pm, with_unit
 from ..model.engine import EngineParams
 from ..parameters import PARAMETERS
 
@@ -230,21 +231,18 @@ class EngineFit:
                 lines.append(f"  {n:26s} not separable: {e.reason or ''}")
             else:
                 flag = "  (poorly determined)" if e.poorly_determined else ""
-                lines.append(f"  {n:26s} {_g(e.value, '.6g')} +- {_g(e.stderr, '.2g')} {e.unit}  "
+                lines.append(f"  {n:26s} {with_unit(pm(e.value, e.stderr), e.unit)}  "
                              f"(start {_g(e.start)}, setup {_g(e.setup_value)}){flag}")
         for c in j.result.combinations:
             if c.get("value") is not None:
-                lines.append(f"  {c['name']:26s} {_g(c['value'], '.6g')} +- {_g(c.get('stderr'), '.2g')}  "
-                             f"({c['description']})")
+                lines.append(f"  {c['name']:26s} {pm(c['value'], c.get('stderr'))}  ({c['description']})")
         ident = j.identifiability
         parts = []
         for key, label in (("determined", "determined"), ("poorly_determined", "poorly determined"),
                            ("not_separable", "not separable")):
             if ident[key]:
                 parts.append(f"{label}: " + ", ".join(
-                    f"{n} (relative stderr {ident['parameters'][n]['relative_stderr'] * 100:.2g} %)"
-                    if ident["parameters"][n]["relative_stderr"] is not None and key != "not_separable" else n
-                    for n in ident[key]))
+                    _determined(n, j.parameters[n]) if key != "not_separable" else n for n in ident[key]))
         lines.append("  what the decays determine: " + "; ".join(parts))
         b, a, m = _mode_dict(j.setup_params), _mode_dict(j.result.params), j.measured or {}
         if b and a:
@@ -281,6 +279,18 @@ def _estimates(fr: fit.FitResult, free: Sequence[str], params: Mapping[str, fit.
                                    par.description, status, rel if math.isfinite(rel) and value_out is not None else None,
                                    float(fr.variance_inflation[i]), reason)
     return out
+
+
+def _determined(name: str, e) -> str:
+    """``name (relative stderr 0.17 %)``; for a parameter fitted near zero (judged by the size at
+    which it matters to the decays, not by its ratio to zero) what that size is."""
+    rel = e.relative_stderr
+    if rel is None or e.stderr is None or e.value is None:
+        return name
+    size = e.stderr / rel if rel > 0 else None
+    if size is not None and size > 1.01 * abs(e.value):
+        return f"{name} (stderr {rel * 100:.2g} % of {with_unit(f'{size:.2g}', e.unit)}, the size at which it matters)"
+    return f"{name} (relative stderr {rel * 100:.2g} %)"
 
 
 # --- inputs --------------------------------------------------------------------------------------

@@ -39,12 +39,14 @@ class SummaryResult:
         ``zeta_stderr``, ``fn_hz``, ``fn_stderr_hz``, ``regime``, ``step``.
     steps : tuple of dict
         ``index``, ``setpoint_c``, ``hot_end_c``, ``n_decays``, weighted ``zeta`` ± ``zeta_stderr``
-        and ``fn_hz`` ± ``fn_stderr_hz``, ``self_oscillating``.
+        and ``fn_hz`` ± ``fn_stderr_hz``, ``self_oscillating``; ``model_zeta`` and ``model_fn_hz``:
+        the linearised engine of the run's setup at the step's hot end (None without a setup).
     onset : dict
         ``hot_end_c``, ``ci_c``, ``method``, ``reached``, ``statement``.
     model_onset_c : float or None
         The engine model's onset for the (first) run's setup; None when it never self-oscillates
-        or no setup is known (``model_onset_note`` says which).
+        or no setup is known (``model_onset_note`` says which). ``to_dict()["model_curve"]`` holds
+        the linearised model's zeta and f_n over the measured range (the figure draws it).
     """
 
     rows: tuple
@@ -99,9 +101,13 @@ def summary(*inputs, calibration=None, sensitivity_v_per_m: float | None = None)
     steps = _steps(rows)
     onset = _onset(steps)
     model_onset, note = model_onset_c(setups[0] if setups else None)
+    curve = model_curve(setups[0] if setups else None, [st["hot_end_c"] for st in steps])
+    for st in steps:  # the linearised engine at the step's measured hot end, beside the measurement
+        at = model_at(setups[0], st["hot_end_c"]) if curve else None
+        st["model_zeta"], st["model_fn_hz"] = at if at else (None, None)
     data = {"sources": [r.source for r, _ in results], "errors": errors,
             "setup_name": setups[0].name if setups else results[0][0].setup_name, "rows": rows, "steps": steps,
-            "onset": onset, "model_onset_c": model_onset, "model_onset_note": note}
+            "onset": onset, "model_onset_c": model_onset, "model_onset_note": note, "model_curve": curve}
     return SummaryResult(tuple(rows), tuple(steps), onset, model_onset, data=data)
 
 
@@ -119,6 +125,38 @@ def model_onset_c(setup) -> tuple[float | None, str]:
     if onset is None:
         return None, f"the engine model of setup {setup.name} never self-oscillates over the hot-end range"
     return float(onset), f"engine model of setup {setup.name} (fl.stability)"
+
+
+def model_at(setup, hot_end_c: float | None) -> tuple[float, float] | None:
+    """(zeta, f_n in Hz) of the linearised engine's piston mode for ``setup`` at ``hot_end_c``
+    (``model.linear.modes``); None without a temperature or a piston mode."""
+    from ..model.engine import engine_params
+    from ..model.linear import modes
+
+    if hot_end_c is None or not math.isfinite(hot_end_c):
+        return None
+    piston = [m for m in modes(engine_params(setup.engine, hot_temperature_k=hot_end_c + 273.15))
+              if m.name == "piston" and m.oscillatory]
+    return (float(piston[0].damping_ratio), float(piston[0].natural_frequency_hz)) if piston else None
+
+
+def model_curve(setup, temperatures_c, points: int = 41) -> dict | None:
+    """The linearised engine's piston mode over the measured hot-end range (a tenth beyond each
+    end): ``{"hot_end_c", "zeta", "fn_hz", "source"}``, or None without a setup or temperatures."""
+    temps = [t for t in temperatures_c if t is not None and math.isfinite(t)]
+    if setup is None or not temps:
+        return None
+    lo, hi = min(temps), max(temps)
+    pad = 0.1 * max(hi - lo, 10.0)
+    grid, zeta, fn = [], [], []
+    for t in np.linspace(lo - pad, hi + pad, points):
+        at = model_at(setup, float(t))
+        if at:
+            grid.append(float(t))
+            zeta.append(at[0])
+            fn.append(at[1])
+    return {"hot_end_c": grid, "zeta": zeta, "fn_hz": fn,
+            "source": f"linearised engine model of setup {setup.name} (piston mode)"} if grid else None
 
 
 def _results(inputs, calibration, sensitivity) -> tuple[list, list[str], list]:

@@ -34,13 +34,25 @@ def summary_figure(s):
     _panel(ax_z, s, "zeta", "zeta_stderr", "damping ratio zeta")
     _panel(ax_f, s, "fn_hz", "fn_stderr_hz", "natural frequency f_n [Hz]")
     ax_z.axhline(0.0, color="k", lw=0.8)
+    _model(ax_z, s, "zeta", label=True)
+    _model(ax_f, s, "fn_hz", label=True)
     _trend(ax_z, s)
     ax_z.set_xlim(*_shown_range(s))
     _onsets(ax_z, s)
     _onsets(ax_f, s, labels=False)
     ax_f.set_xlabel("hot-end temperature [°C]")
     ax_z.legend(fontsize=8, loc="best")
+    if s.data.get("model_curve"):
+        ax_f.legend(fontsize=8, loc="best")
     return fig
+
+
+def _model(ax, s, key, label: bool) -> None:
+    """The linearised engine model of the run's setup over the measured range, where there is one."""
+    curve = s.data.get("model_curve")
+    if curve and curve.get(key):
+        ax.plot(curve["hot_end_c"], curve[key], color="C2", lw=1.2, ls="--", zorder=1,
+                label="engine model, linearised" if label else None)
 
 
 def _panel(ax, s, key, se_key, label):

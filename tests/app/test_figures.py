@@ -73,6 +73,12 @@ def test_summary_figure_parts(sweep_result):
     legend = [t.get_text() for t in zeta.get_legend().get_texts()]
     assert {"linear trend", "95 % band of the trend", "step mean", "each decay"} <= set(legend)
     assert any(t.startswith("measured onset ") for t in legend) and "model onset 357.0 °C" in legend
+    # the linearised model of the run's setup (config2) over the measured range, in both panels
+    curve = s.data["model_curve"]
+    for ax, key in ((zeta, "zeta"), (fn, "fn_hz")):
+        model = [line for line in ax.get_lines() if line.get_label() == "engine model, linearised"]
+        assert len(model) == 1 and list(model[0].get_ydata()) == curve[key]
+    assert min(curve["hot_end_c"]) < STEPS_C[0] and max(curve["hot_end_c"]) > STEPS_C[-1]
     assert f"hot end {STEPS_C[0]:.1f} to {STEPS_C[-1]:.1f} °C in {len(STEPS_C)} step(s)" in fig._suptitle.get_text()
     fig.savefig(io.BytesIO(), format="png", dpi=60)
 

@@ -50,6 +50,7 @@ def test_each_step_agrees_with_the_linearised_engine(small_plucks):
     for step in summary.steps:
         assert step["n_decays"] == 2 and abs(step["hot_end_c"] - step["setpoint_c"]) < 1.0
         piston = _piston(setup, step["hot_end_c"])
+        assert (step["model_zeta"], step["model_fn_hz"]) == (piston.damping_ratio, piston.natural_frequency_hz)
         z += [(step["zeta"] - piston.damping_ratio) / step["zeta_stderr"],
               (step["fn_hz"] - piston.natural_frequency_hz) / step["fn_stderr_hz"]]
     assert max(map(abs, z)) < 4 and sum(v * v for v in z) < chi2.ppf(0.999, len(z)), z

@@ -41,6 +41,9 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
+from .defaults import (  # noqa: F401  (the sweep step's defaults, also read from here)
+    SWEEP_MAX_DECAY_S, SWEEP_RATE_C_PER_MIN, SWEEP_SETTLE_FOR_S, SWEEP_SETTLE_WITHIN_C, SWEEP_TIMEOUT_S,
+)
 from .errors import UserError
 from .parameters import FIT_PARAMETERS
 
@@ -478,15 +481,9 @@ class WaitStep(Strict):
     seconds: Positive = Field(le=MAX_DURATION_S, description="how long, s")
 
 
-# Defaults of a temperature sweep (the `sweep` step, `fpse-lab sweep`, `Lab.sweep`); docs/run-file.md has the times they give.
 #: A ramp runs at most this fraction of ``tec.max_rise_c_per_min``: the controller follows a ramp
 #: with some overshoot of its rate, which must not trip the run's own runaway guard.
 RAMP_RATE_MARGIN = 0.75
-SWEEP_RATE_C_PER_MIN = 30.0  # half the configs' max_rise_c_per_min (a ramp runs at most 0.75 of it)
-SWEEP_SETTLE_WITHIN_C = 0.5
-SWEEP_SETTLE_FOR_S = 10.0
-SWEEP_TIMEOUT_S = 1800.0
-SWEEP_MAX_DECAY_S = 30.0
 
 
 def parse_temperatures(text: str) -> list[float]:

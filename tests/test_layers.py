@@ -19,19 +19,20 @@ ROOT = Path(__file__).parents[1]
 ALLOWED = {
     "drivers": set(),
     "errors": set(),
+    "defaults": set(),
     "jsonio": set(),
     "parameters": set(),
     "model": {"parameters"},
     "analysis": {"model", "parameters", "jsonio", "version"},
-    "setupfile": {"errors", "parameters", "model", "drivers"},  # it builds EngineParams and the sensors
+    "setupfile": {"errors", "defaults", "parameters", "model", "drivers"},  # it builds EngineParams and the sensors
     "runs": {"errors", "jsonio", "analysis", "version"},
-    "acquire": {"drivers", "errors", "jsonio", "parameters", "model", "setupfile", "runs", "version"},
+    "acquire": {"drivers", "errors", "defaults", "jsonio", "parameters", "model", "setupfile", "runs", "version"},
     # app and plots are one layer: plots draw app's result objects, app saves plots' figures
     "app": {"drivers", "errors", "jsonio", "parameters", "model", "analysis", "setupfile", "runs", "acquire", "plots",
             "version"},
     "plots": {"errors", "jsonio", "parameters", "model", "analysis", "runs", "app", "version"},
     # the command line calls app; from the layers below only the error types it reports
-    "cli": {"app", "plots", "errors", "jsonio", "drivers.errors", "version"},
+    "cli": {"app", "plots", "errors", "defaults", "jsonio", "drivers.errors", "version"},
 }
 FORBIDDEN_THIRD_PARTY = {
     "model": {"h5py", "pydantic", "yaml", "matplotlib", "serial", "pyvisa"},

@@ -30,7 +30,7 @@ def whole(text: str) -> int:
 
 
 def add_parser(sub) -> None:
-    from ..app.setups import SWEEP_RATE_C_PER_MIN, SWEEP_SETTLE_FOR_S, SWEEP_SETTLE_WITHIN_C, SWEEP_TIMEOUT_S
+    from ..defaults import SWEEP_RATE_C_PER_MIN, SWEEP_SETTLE_FOR_S, SWEEP_SETTLE_WITHIN_C, SWEEP_TIMEOUT_S
 
     p = sub.add_parser("sweep", help="temperature sweep: at each hot-end temperature ramp, soak, pluck and record decays",
                        description="For each temperature: ramp to it, soak until the hot end is stable, then pluck "

@@ -185,3 +185,16 @@ def test_output_into_a_closed_pipe_is_no_traceback():
     proc.stdout.close()  # the reader is gone before anything is written (`fpse-lab ... | head`)
     err = proc.stderr.read()
     assert proc.wait(timeout=60) == 0 and "Traceback" not in err and "Error" not in err, err
+
+
+def test_identify_loads_no_plotting_and_no_setup_schema():
+    """`identify` without --plot starts without matplotlib, pydantic, YAML or scipy (half a
+    second of the start-up of every call on a 2-core machine)."""
+    code = ("import sys, io, contextlib\n"
+            "from fpse_lab.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            f"    assert main(['identify', {str(ROOT / 'tests' / 'data' / 'rigol_ds1054z.csv')!r}]) == 0\n"
+            "print(sorted(m for m in ('matplotlib', 'pydantic', 'yaml', 'scipy') if m in sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"

@@ -9,20 +9,21 @@ version has.
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass, field, fields, replace
 from types import MappingProxyType
 from typing import Any, Mapping
 
+from ..jsonio import plain
+
 
 class _FromDict:
-    """``to_dict()``: a deep copy of the dict the object was built from; ``from_dict`` of a plain
+    """``to_dict()``: a fresh copy of the dict the object was built from (strict JSON values); ``from_dict`` of a plain
     record: each field from the key of its name."""
 
     data: Mapping[str, Any]
 
     def to_dict(self) -> dict:
-        return copy.deepcopy(dict(self.data))
+        return plain(self.data)  # a fresh copy, in strict JSON values
 
     @classmethod
     def _build(cls, d: Mapping, **given: Any) -> Any:

@@ -11,7 +11,6 @@ their errors). The onset is ``fpse_lab.analysis.onset.measured_onset`` of the st
 
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..errors import UserError
+from ..jsonio import plain
 from .identify import identify
 from .results import IdentifyResult
 from .runs import Run, expand_inputs, open_run
@@ -56,7 +56,7 @@ class SummaryResult:
     data: Mapping[str, Any] = field(repr=False)
 
     def to_dict(self) -> dict:
-        return copy.deepcopy(dict(self.data))
+        return plain(self.data)  # a fresh copy, in strict JSON values
 
     def text(self) -> str:
         from .summary_text import format_summary

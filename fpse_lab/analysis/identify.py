@@ -104,7 +104,7 @@ def decay_dict(a: DecayAnalysis, t0_s: float) -> dict:
         "models_tried": [{"model": c["structure"], "noise": c["noise"], "bic": _f(c["bic"])} for c in a.candidates],
         "tests": [test.as_dict() for test in a.tests],
         "warnings": list(a.warnings) + (
-            [f"a sustained oscillation of {out_lc['amplitude']:.3g} +- {out_lc['amplitude_stderr']:.2g} at "
+            [f"a sustained oscillation of {out_lc['amplitude']:.3g} ± {out_lc['amplitude_stderr']:.2g} at "
              f"{out_lc['frequency_hz']:.4g} Hz is in the model but too weak to call a limit cycle "
              f"(p = {_lc_p(a):.2g}); the decay's errors include it"]
             if (out_lc := (_limit_cycle_dict(a) if fit and fit.structure.sustained else None))
@@ -587,6 +587,7 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
 
     if hi - lo < 3:
         return (hi if hi <= lo else lo), None
+    lo = _after_the_hold(filled, lo, hi, period, noise)
     # the last decay's model, fitted as it is (its selection runs once, on the record from the
     # release), else one selected here
     dm = previous is not None and model_from(hi, previous, rounds=0)
@@ -619,6 +620,25 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
         return at, decay_model(None, fs, max_modes=max_modes, start=dm, rounds=1 if selected else None)
     except NotIdentifiable:
         return at, dm
+
+
+def _after_the_hold(y: np.ndarray, lo: int, hi: int, period: float, noise: float) -> int:
+    """The earliest release the signal allows in y[lo:hi]: a window that starts on a hold (the
+    first samples level within the noise) cannot release more than a quarter period before the
+    signal first leaves that level by 5 noise std. Let go from rest, a piston is 1.2 amplitudes
+    away after a quarter period, so this never cuts a decay above the noise; it stops the change
+    point of a heavily damped decay, whose model extrapolated back is vague, from taking the
+    hold for its first swing."""
+    head = max(3, int(period / 16))
+    if hi - lo <= 2 * head or not noise > 0:
+        return lo
+    level = float(np.median(y[lo:lo + head]))
+    if np.any(np.abs(y[lo:lo + head] - level) > 5 * noise):
+        return lo  # not a hold: moving from the start
+    away = np.flatnonzero(np.abs(y[lo:hi] - level) > 5 * noise)
+    if away.size == 0:
+        return lo
+    return int(max(lo, lo + away[0] - period / 4))
 
 
 def _prediction_var(fit, t: np.ndarray) -> np.ndarray:

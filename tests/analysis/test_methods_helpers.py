@@ -50,3 +50,28 @@ def test_a_mode_above_the_nyquist_frequency_is_folded_to_its_alias():
     omegas = sorted(fit.theta[1:4:2])
     assert all(0 <= w <= math.pi / dt for w in omegas)
     assert omegas[0] == pytest.approx(5.0, rel=0.02) and omegas[1] == pytest.approx(wd, rel=1e-3)
+
+
+def test_a_heavily_damped_release_is_not_taken_back_into_the_hold():
+    """Trial 89 of the accuracy grid's cell zeta 0.5, 5.6 Hz, 40 dB, white noise (a 0.21 s hold,
+    then the decay; no pluck event): its release was put 70 ms early, in the hold, and the
+    decay fitted as zeta 0.32 at 3.2 Hz. Found from the signal alone, the release is now within
+    a few samples and the decay the true one."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    import numpy as np
+
+    path = Path(__file__).parents[2] / "benchmarks" / "decay_accuracy.py"
+    spec = importlib.util.spec_from_file_location("decay_accuracy", path)
+    bench = importlib.util.module_from_spec(spec)
+    sys.modules["decay_accuracy"] = bench
+    spec.loader.exec_module(bench)
+    cell = dict(zeta=0.5, fn=5.6, snr=40, noise="white", drift=0.0, lc=0.0)
+    rng = np.random.default_rng(bench.cell_seed(cell))
+    for _ in range(90):
+        rec = bench.make_record(cell, rng)
+    row = bench.run_fpse(rec, with_event=False)
+    assert abs(row["discarded"]) <= 8, row
+    assert abs(row["zeta"] - 0.5) < 5 * row["zeta_se"] and abs(row["fn"] - 5.6) < 5 * row["fn_se"], row

@@ -1,10 +1,10 @@
 """The thesis's experiment end to end: a temperature sweep of config2 on the simulated rig,
 its summary, and the engine model's linearisation at each step's measured hot end.
 
-The simulated rig integrates the nonlinear engine, so a pluck's amplitude matters: at 2 mm the
-magnetic spring's amplitude dependence puts f_n 0.15 % and zeta 0.5 % above the small-signal
-linearisation (8 and 5 standard errors, docs/stability-and-fit.md); at 0.5 mm that bias is a
-sixteenth of it and the measured steps agree with the linearisation within their errors.
+The simulated rig integrates the nonlinear engine, so a pluck's amplitude matters: at 2 mm
+f_n lies up to 0.12 % above the small-signal linearisation (7 standard errors at 315 C,
+docs/stability-and-fit.md); at 0.5 mm that bias is a sixteenth of it and the measured steps
+agree with the linearisation within their errors.
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ def test_every_decay_of_a_default_sweep_is_the_piston_mode(tmp_path):
     """With the default 2 mm plucks the release also excites a heavily damped 8 Hz transient
     (zeta 0.8) that is larger than the piston's mode for its first tens of ms; every decay
     still reports the piston's mode: within the documented amplitude bias of the
-    linearisation (f_n +0.15 %, zeta +0.5 %), here allowed 1 % and 3 %."""
+    linearisation (f_n up to +0.12 %, zeta within 3 se), here allowed 1 % and 3 %."""
     setup, summary = _sweep(tmp_path, 0.002)
     assert len(summary.rows) == 4
     for row in summary.rows:

@@ -58,7 +58,9 @@ def test_the_cooler_annulus_has_its_inner_diameter_below_the_outer():
     assert parse_setup(edit(("inner_diameter_m: 0.139", "inner_diameter_m: 0.1518"))).engine.cooler.inner_diameter_m
     refused(edit(("inner_diameter_m: 0.139", "inner_diameter_m: 0.15191")), "engine.cooler")
     refused(edit(("inner_diameter_m: 0.139", "inner_diameter_m: 0.152")), "engine.cooler")
-    refused(edit(("inner_diameter_m: 0.139", "inner_diameter_m: 0.2")), "engine.cooler")
+    wider = refused(edit(("inner_diameter_m: 0.139", "inner_diameter_m: 0.2")), "engine.cooler")
+    assert "inner_diameter_m (0.2) must be less than outer_diameter_m (0.152)" in wider  # said, not a negative width
+    assert "must be less than" in refused(edit(("inner_diameter_m: 0.139", "inner_diameter_m: 0.152")), "engine.cooler")
 
 
 def test_profile_temperatures_lie_within_the_limits_edges_included():
@@ -85,7 +87,7 @@ def test_ramps_run_at_most_three_quarters_of_the_runaway_limit():
 
 def test_a_calibration_is_a_table_or_a_file_with_as_many_volts_as_gaps():
     refused(edit(("    side: far\n", "    side: far\n    file: sheet.csv\n")), "sensor.calibration")  # both
-    refused(edit(("0.014, 0.016]", "0.014]")), "sensor.calibration")  # 24 gaps, 25 volts
+    assert "gap_m has 24 points but volts has 25" in refused(edit(("0.014, 0.016]", "0.014]")), "sensor.calibration")
     start = TEXT.index("    gap_m:")
     table = TEXT[start:TEXT.index("\n\ntec:")]
     neither = TEXT.replace(table, "")

@@ -120,14 +120,11 @@ def test_imports_go_only_downward(path):
     assert not bad, "\n".join(bad)
 
 
-def test_the_checker_sees_an_upward_import(tmp_path):
-    """The rule can fail: a relative import from analysis up to runs is found."""
-    fake = ROOT / "fpse_lab" / "analysis" / "identify.py"
-    resolved = list(imports(fake))
-    assert any(target(n, names) == "version" for _, n, names in resolved)
-    src = "from ..runs.reader import open_run\nimport h5py\n"
-    tree = ast.parse(src)
-    node = tree.body[0]
-    package = module_name(fake)[:-1]
+def test_the_checker_sees_an_upward_import():
+    """The rule can fail: a relative import from analysis up to runs resolves to "runs", which
+    analysis may not import; ``from fpse_lab import __version__`` resolves to the version only."""
+    package = module_name(ROOT / "fpse_lab" / "analysis" / "identify.py")[:-1]
+    node = ast.parse("from ..runs.reader import open_run\n").body[0]
     name = ".".join(package[: len(package) - node.level + 1] + [node.module])
-    assert target(name, ()) == "runs" and "runs" not in ALLOWED["analysis"]
+    assert name == "fpse_lab.runs.reader" and target(name, ()) == "runs" and "runs" not in ALLOWED["analysis"]
+    assert target("fpse_lab", ("__version__",)) == "version" and target("drivers.errors", ()) == "drivers.errors"

@@ -13,6 +13,7 @@ import copy
 import math
 import os
 import warnings
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -86,7 +87,7 @@ def identify(data, *, events=None, calibration=None, sensitivity_v_per_m: float 
         if store and run.is_run_file and len(result.failed) < len(result.channels):
             from ..runs.reader import write_analysis
             where = write_analysis(path, result.to_dict(), __version__)
-            result = IdentifyResult.from_dict({**result.to_dict(), "stored": where})
+            result = replace(result, stored=where, data={**result.data, "stored": where})  # the fit object kept
         return result
     if isinstance(data, Mapping):
         run = Run(Path(""), format="channels", channels=data, events=events or ())

@@ -194,3 +194,14 @@ def test_a_run_still_being_recorded_asks_for_no_store(cli, tmp_path):
     finally:
         writer.terminate()
         writer.wait(timeout=30)
+
+
+def test_a_stored_result_keeps_its_fit(config2_run, tmp_path):
+    """identify --fit on a finished run stores the analysis and still reports the fit (the
+    stored result was rebuilt from its dict and lost the fit's text)."""
+    path = tmp_path / "run.h5"
+    shutil.copy(config2_run, path)
+    result = fl.identify(path, store=True, fit=True)
+    assert result.stored and result.stored.startswith("/analysis/")
+    assert result.fit is not None and "fit of the engine model" in result.text()
+    assert result.to_dict()["stored"] == result.stored and result.to_dict()["fit"] == result.fit.to_dict()

@@ -56,9 +56,9 @@ def fit_figure(result: EngineFit) -> Figure:
             ax.plot(c.t_s, c.model_m * 1e3, "-", lw=1.2, color="tab:orange", label="engine model, fitted")
             res.plot(c.t_s, c.residual_m * 1e3, ".", ms=2, color="tab:red", label="measured - model")
         res.axhline(0.0, color="k", lw=0.6)
-        ax.set_ylabel("displacement (mm)")
-        res.set_ylabel("residual (mm)")
-        res.set_xlabel("time in the run (s)")
+        ax.set_ylabel("displacement [mm]")
+        res.set_ylabel("residual [mm]")
+        res.set_xlabel("time in the run [s]")
         _plain_ticks(res)
         ax.legend(fontsize="small", loc="upper right")
         ax.set_title(f"{d.label}: R² = {d.r2:.4f}, residual rms {d.residual_rms * 1e3:.3g} mm\n{_params_text(d)}",

@@ -197,7 +197,7 @@ def spectrum_comparison_figure(
         if mark_thesis and thesis is not None:
             ax.axvline(thesis, ls="--", color=line.get_color(), lw=0.8, label=f"thesis {thesis} Hz")
     ax.set_xlim(0, 100)
-    ax.set_xlabel("frequency (Hz)")
+    ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel("amplitude of x_p (units)")
     ax.grid(True, lw=0.3)
     ax.legend(fontsize=8)

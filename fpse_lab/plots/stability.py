@@ -54,7 +54,7 @@ def _row(axes, curves: ModeCurves, xlabel: str, log_x: bool) -> None:
         ax_f.plot(curves.values, curves.natural_frequency_hz[name], color=COLORS[name], label=f"{name} mode")
     _zeta_axis(ax_z, curves)
     ax_z.set_ylabel("damping ratio zeta")
-    ax_f.set_ylabel("natural frequency (Hz)")
+    ax_f.set_ylabel("natural frequency [Hz]")
     fmax = max(float(np.nanmax(v)) for v in curves.natural_frequency_hz.values())
     ax_f.set_ylim(0.0, 1.15 * fmax)
     for ax in axes:
@@ -95,7 +95,7 @@ def stability_figure(result: StabilityResult) -> Figure:
     axes = fig.subplots(rows, 2, squeeze=False)
 
     hot = result.curves["hot_temperature_c"]
-    _row(axes[0], hot, "hot-end temperature (°C)", log_x=False)
+    _row(axes[0], hot, "hot-end temperature [°C]", log_x=False)
     _vline(axes[0], p.t_h - CELSIUS, f"setup hot end ({p.t_h - CELSIUS:.0f} °C)", color="0.4", ls=":")
     if result.tec_max_k is not None and result.tec_max_k - CELSIUS <= hot.values[-1]:
         _vline(axes[0], result.tec_max_k - CELSIUS, f"TEC upper limit ({result.tec_max_k - CELSIUS:.0f} °C)",
@@ -108,7 +108,7 @@ def stability_figure(result: StabilityResult) -> Figure:
     axes[0, 0].set_title(f"hot-end temperature: {onset}", fontsize="medium")
 
     damp = result.curves["linear_damping"]
-    _row(axes[1], damp, "load damping f_l (N s/m)", log_x=True)
+    _row(axes[1], damp, "load damping f_l [N s/m]", log_x=True)
     if p.f_l > 0:
         _vline(axes[1], p.f_l, f"setup load damping ({p.f_l:.3g} N s/m)", color="0.4", ls=":")
     lin = result.hopf.get("linear_damping")
@@ -121,7 +121,7 @@ def stability_figure(result: StabilityResult) -> Figure:
         par = PARAMETERS.get(sw.sweep.parameter)
         label = par.description if par is not None else sw.sweep.key
         unit = par.unit if par is not None else ""
-        _row(row, sw.curves, label + (f" ({unit})" if unit and unit != "1" else ""), log_x=sw.sweep.log)
+        _row(row, sw.curves, label + (f" [{unit}]" if unit and unit != "1" else ""), log_x=sw.sweep.log)
         for h in sw.hopf_points:
             _vline(row, h.value, f"Hopf point ({h.mode} mode, unstable {h.unstable})", color="k", ls="-.", lw=0.9)
         row[0].set_title(f"sweep {sw.sweep.text}", fontsize="medium")

@@ -23,8 +23,8 @@ def test_model_over_data_with_residuals():
     result = fl.fit_engine(run, SimpleNamespace(channels={"x_p": SimpleNamespace(units="m", decays=[decay])}))
     fig = fit_figure(result)
     top, res = fig.axes
-    assert top.get_ylabel() == "displacement (mm)" and res.get_ylabel() == "residual (mm)"
-    assert res.get_xlabel() == "time in the run (s)"
+    assert top.get_ylabel() == "displacement [mm]" and res.get_ylabel() == "residual [mm]"
+    assert res.get_xlabel() == "time in the run [s]"
     labels = [line.get_label() for line in top.get_lines()]
     assert labels == ["measured", "engine model, fitted"]
     data, model = (np.asarray(line.get_ydata()) for line in top.get_lines())

@@ -17,11 +17,11 @@ def test_panels_labels_and_caption(figure):
     result, fig = figure
     axes = fig.axes
     assert len(axes) == 6  # hot-end temperature, load damping, one sweep; zeta and f_n each
-    assert [a.get_xlabel() for a in axes[:2]] == ["hot-end temperature (°C)"] * 2
-    assert [a.get_xlabel() for a in axes[2:4]] == ["load damping f_l (N s/m)"] * 2
+    assert [a.get_xlabel() for a in axes[:2]] == ["hot-end temperature [°C]"] * 2
+    assert [a.get_xlabel() for a in axes[2:4]] == ["load damping f_l [N s/m]"] * 2
     assert axes[4].get_xlabel().startswith("share phi of the Schmidt pressure force")
     assert {a.get_ylabel() for a in axes[::2]} == {"damping ratio zeta"}
-    assert {a.get_ylabel() for a in axes[1::2]} == {"natural frequency (Hz)"}
+    assert {a.get_ylabel() for a in axes[1::2]} == {"natural frequency [Hz]"}
     title = fig.get_suptitle()
     assert "setup: config2" in title and "hot end: 314.9 °C" in title
 

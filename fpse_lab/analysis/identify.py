@@ -625,7 +625,7 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
 def _after_the_hold(y: np.ndarray, lo: int, hi: int, period: float, noise: float) -> int:
     """The earliest release the signal allows in y[lo:hi]: a window that starts on a hold (the
     first samples level within the noise) cannot release more than a quarter period before the
-    signal first leaves that level by 5 noise std. Let go from rest, a piston is 1.2 amplitudes
+    signal first leaves that level by 5 noise std. Let go from rest, a piston is about one amplitude
     away after a quarter period, so this never cuts a decay above the noise; it stops the change
     point of a heavily damped decay, whose model extrapolated back is vague, from taking the
     hold for its first swing."""

@@ -102,9 +102,8 @@ def summary(*inputs, calibration=None, sensitivity_v_per_m: float | None = None)
     onset = _onset(steps)
     model_onset, note = model_onset_c(setups[0] if setups else None)
     curve = model_curve(setups[0] if setups else None, [st["hot_end_c"] for st in steps])
-    for st in steps:  # the linearised engine at the step's measured hot end, beside the measurement
-        at = model_at(setups[0], st["hot_end_c"]) if curve else None
-        st["model_zeta"], st["model_fn_hz"] = at if at else (None, None)
+    for st, at in zip(steps, curve.pop("at") if curve else [None] * len(steps)):
+        st["model_zeta"], st["model_fn_hz"] = at or (None, None)  # the model at the step's measured hot end
     data = {"sources": [r.source for r, _ in results], "errors": errors,
             "setup_name": setups[0].name if setups else results[0][0].setup_name, "rows": rows, "steps": steps,
             "onset": onset, "model_onset_c": model_onset, "model_onset_note": note, "model_curve": curve}
@@ -127,36 +126,37 @@ def model_onset_c(setup) -> tuple[float | None, str]:
     return float(onset), f"engine model of setup {setup.name} (fl.stability)"
 
 
-def model_at(setup, hot_end_c: float | None) -> tuple[float, float] | None:
-    """(zeta, f_n in Hz) of the linearised engine's piston mode for ``setup`` at ``hot_end_c``
-    (``model.linear.modes``); None without a temperature or a piston mode."""
-    from ..model.engine import engine_params
-    from ..model.linear import modes
-
-    if hot_end_c is None or not math.isfinite(hot_end_c):
-        return None
-    piston = [m for m in modes(engine_params(setup.engine, hot_temperature_k=hot_end_c + 273.15))
-              if m.name == "piston" and m.oscillatory]
-    return (float(piston[0].damping_ratio), float(piston[0].natural_frequency_hz)) if piston else None
-
-
 def model_curve(setup, temperatures_c, points: int = 41) -> dict | None:
     """The linearised engine's piston mode over the measured hot-end range (a tenth beyond each
-    end): ``{"hot_end_c", "zeta", "fn_hz", "source"}``, or None without a setup or temperatures."""
+    end) and at each of ``temperatures_c`` (``ModeCurves`` of ``fl.stability``, the one place
+    the modes are followed over the hot end): ``{"hot_end_c", "zeta", "fn_hz", "source",
+    "at": [(zeta, fn_hz) or None per temperature]}``, or None without a setup or temperatures."""
+    from ..model import linear
+    from ..model.engine import engine_params
+    from .stability import CELSIUS, ModeCurves
+
     temps = [t for t in temperatures_c if t is not None and math.isfinite(t)]
     if setup is None or not temps:
         return None
+    p = engine_params(setup.engine)
+
+    def piston(values) -> tuple[list, list]:
+        c = ModeCurves.of("hot_temperature_c", "C", values,
+                          lambda t: linear.modes(p.with_hot_temperature(float(t) + CELSIUS)))
+        return c.damping_ratio["piston"].tolist(), c.natural_frequency_hz["piston"].tolist()
+
     lo, hi = min(temps), max(temps)
     pad = 0.1 * max(hi - lo, 10.0)
-    grid, zeta, fn = [], [], []
-    for t in np.linspace(lo - pad, hi + pad, points):
-        at = model_at(setup, float(t))
-        if at:
-            grid.append(float(t))
-            zeta.append(at[0])
-            fn.append(at[1])
-    return {"hot_end_c": grid, "zeta": zeta, "fn_hz": fn,
-            "source": f"linearised engine model of setup {setup.name} (piston mode)"} if grid else None
+    grid = np.linspace(lo - pad, hi + pad, points)
+    zeta, fn = piston(grid)
+    keep = [i for i, z in enumerate(zeta) if math.isfinite(z)]
+    if not keep:
+        return None
+    at_z, at_f = piston([t if t is not None and math.isfinite(t) else np.nan for t in temperatures_c])
+    return {"hot_end_c": [float(grid[i]) for i in keep], "zeta": [zeta[i] for i in keep],
+            "fn_hz": [fn[i] for i in keep],
+            "source": f"linearised engine model of setup {setup.name} (piston mode)",
+            "at": [(z, f) if math.isfinite(z) else None for z, f in zip(at_z, at_f)]}
 
 
 def _results(inputs, calibration, sensitivity) -> tuple[list, list[str], list]:

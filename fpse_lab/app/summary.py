@@ -152,11 +152,14 @@ def model_curve(setup, temperatures_c, points: int = 41) -> dict | None:
     keep = [i for i, z in enumerate(zeta) if math.isfinite(z)]
     if not keep:
         return None
-    at_z, at_f = piston([t if t is not None and math.isfinite(t) else np.nan for t in temperatures_c])
+    finite = [t is not None and math.isfinite(t) for t in temperatures_c]
+    at_z, at_f = piston([t for t, ok in zip(temperatures_c, finite) if ok])
+    found = iter(zip(at_z, at_f))
+    at = [next(found) if ok else None for ok in finite]
     return {"hot_end_c": [float(grid[i]) for i in keep], "zeta": [zeta[i] for i in keep],
             "fn_hz": [fn[i] for i in keep],
             "source": f"linearised engine model of setup {setup.name} (piston mode)",
-            "at": [(z, f) if math.isfinite(z) else None for z, f in zip(at_z, at_f)]}
+            "at": [a if a is not None and math.isfinite(a[0]) else None for a in at]}
 
 
 def _results(inputs, calibration, sensitivity) -> tuple[list, list[str], list]:

@@ -933,13 +933,22 @@ def reported_mode(fit: StructuredFit, duration: float, region=None) -> int:
 
 def _primary(fit: StructuredFit, n: int, duration: float, region, by: str) -> int:
     modes = [fit.mode(i) for i in range(n)]
+    return _main_index(modes, [fit.amplitude(i)[0] for i in range(n)], [m.sigma_per_s for m in modes],
+                       duration, region, by)
+
+
+def _main_index(modes, amplitudes, sigmas, duration: float, region, by: str) -> int:
+    """Index of the main one of ``modes`` (ModeEstimates with their ``amplitudes`` at t = 0 and
+    decay rates ``sigmas``): of the oscillating modes, inside the spectral peak ``region`` if
+    any is, the largest amplitude (``by="amplitude"``) or energy over ``duration``; 0 if none
+    oscillates."""
     ok = [_oscillates(m, duration) for m in modes]
     inside = [o and (region is None or _in_region(m, region)) for m, o in zip(modes, ok)]
     pool = inside if any(inside) else ok
     if by == "energy":
-        score = [_energy(fit.amplitude(i)[0], modes[i].sigma_per_s, duration) if pool[i] else -1.0 for i in range(n)]
+        score = [_energy(a, s, duration) if p else -1.0 for a, s, p in zip(amplitudes, sigmas, pool)]
     else:
-        score = [fit.amplitude(i)[0] if pool[i] else -1.0 for i in range(n)]
+        score = [a if p else -1.0 for a, p in zip(amplitudes, pool)]
     return int(np.argmax(score))
 
 
@@ -982,14 +991,8 @@ def _main_first(modes: tuple, duration: float, region) -> tuple:
     the record (a growing pole counted as sustained), not the largest at the release."""
     if len(modes) < 2:
         return modes
-    ok = [_oscillates(m.mode, duration) for m in modes]
-    inside = [o and (region is None or _in_region(m.mode, region)) for m, o in zip(modes, ok)]
-    pool = inside if any(inside) else ok
-    if not any(pool):
-        return modes
-    score = [_energy(m.amplitude, max(m.mode.sigma_per_s, 0.0), duration) if pool[i] else -1.0
-             for i, m in enumerate(modes)]
-    i = int(np.argmax(score))
+    i = _main_index([m.mode for m in modes], [m.amplitude for m in modes],
+                    [max(m.mode.sigma_per_s, 0.0) for m in modes], duration, region, "energy")
     return (modes[i],) + modes[:i] + modes[i + 1:]
 
 

@@ -9,23 +9,14 @@ standard errors, the regime is right, and the RMSE is within 2x the bound (the g
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import pytest
 
-PATH = Path(__file__).parents[1] / "benchmarks" / "decay_accuracy.py"
+from accuracy_bench import load  # tests/ is on sys.path (pytest's rootdir conftest)
 
 
 @pytest.fixture(scope="module")
 def bench():
-    spec = importlib.util.spec_from_file_location("decay_accuracy", PATH)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["decay_accuracy"] = module  # its dataclasses look their module up
-    spec.loader.exec_module(module)
-    module.ESTIMATORS = ("fpse",)  # no peers: they are the benchmark's business
-    return module
+    return load()
 
 
 CELLS = [

@@ -57,17 +57,11 @@ def test_a_heavily_damped_release_is_not_taken_back_into_the_hold():
     then the decay; no pluck event): its release was put 70 ms early, in the hold, and the
     decay fitted as zeta 0.32 at 3.2 Hz. Found from the signal alone, the release is now within
     a few samples and the decay the true one."""
-    import importlib.util
-    import sys
-    from pathlib import Path
-
     import numpy as np
 
-    path = Path(__file__).parents[2] / "benchmarks" / "decay_accuracy.py"
-    spec = importlib.util.spec_from_file_location("decay_accuracy", path)
-    bench = importlib.util.module_from_spec(spec)
-    sys.modules["decay_accuracy"] = bench
-    spec.loader.exec_module(bench)
+    from accuracy_bench import load
+
+    bench = load()
     cell = dict(zeta=0.5, fn=5.6, snr=40, noise="white", drift=0.0, lc=0.0)
     rng = np.random.default_rng(bench.cell_seed(cell))
     for _ in range(90):

@@ -1,0 +1,22 @@
+"""The accuracy benchmark (benchmarks/decay_accuracy.py) as a module, for tests that run a few of
+its trials through the same public identify path."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+PATH = Path(__file__).parents[1] / "benchmarks" / "decay_accuracy.py"
+
+
+def load():
+    """The benchmark module, fpse-lab only (no peers: they are the benchmark's business)."""
+    if "decay_accuracy" not in sys.modules:
+        spec = importlib.util.spec_from_file_location("decay_accuracy", PATH)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules["decay_accuracy"] = module  # its dataclasses look their module up
+        spec.loader.exec_module(module)
+    module = sys.modules["decay_accuracy"]
+    module.ESTIMATORS = ("fpse",)
+    return module

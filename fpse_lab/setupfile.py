@@ -521,7 +521,7 @@ class SweepStep(Strict):
     settle_within_c: Positive = Field(SWEEP_SETTLE_WITHIN_C, description="stability band around each setpoint, degC")
     settle_for_s: Positive = Field(SWEEP_SETTLE_FOR_S, description="how long the hot end must stay in the band, s")
     timeout_s: Positive = Field(SWEEP_TIMEOUT_S, description="give up (the run fails) if a point is not stable by then, s")
-    amplitude_m: float = Field(0.002, description="piston displacement at release, m (simulated rig)")
+    amplitude_m: float = Field(0.002, ge=-MAX_LENGTH_M, le=MAX_LENGTH_M, description="piston displacement at release, m (simulated rig)")
     hold_s: Positive = Field(0.3, description="how long the finger pushes before releasing, s")
     max_decay_s: Positive = Field(SWEEP_MAX_DECAY_S, description="longest record of one decay, s (a decay that never dies out)")
 
@@ -587,14 +587,10 @@ class Setup(Strict):
         if chart is None:  # a calibration file: the rig checks the chart when it reads it
             return self._records_samples()
         _check_adc_range(self.sim.adc_range_v, chart, "sim", "adc_range_v")
-        lo, hi = chart.gap_range_m
-        plucks = [(("sim", "plucks", i, "amplitude_m"), p.amplitude_m) for i, p in enumerate(self.sim.plucks)]
-        plucks += [(("profile", i, "amplitude_m"), s.amplitude_m) for i, s in enumerate(self.profile) if isinstance(s, PluckStep)]
-        for at, amplitude in plucks:
-            gap = self.sensor.standoff_m - self.sensor.direction * amplitude
-            if not lo <= gap <= hi:
-                raise _Invalid(f"a pluck of {amplitude:g} m takes the target to a gap of {gap:g} m, off the "
-                               f"{chart.side} side of the probe's calibration ({lo:g} .. {hi:g} m)", *at)
+        for i, p in enumerate(self.sim.plucks):  # the profile's plucks: profile_problems
+            off = _off_the_chart(self, p.amplitude_m)
+            if off:
+                raise _Invalid(off, "sim", "plucks", i, "amplitude_m")
         return self._records_samples()
 
     def _records_samples(self):
@@ -768,8 +764,9 @@ def profile_problems(setup: Setup, steps) -> list[tuple[str, tuple]]:
     """What the setup's TEC cannot run among profile ``steps``: (message, (index, field)) each.
 
     Every ramp target and sweep temperature must lie within ``tec.limits`` and at least
-    ``tec.setpoint_margin_c`` below ``max_c`` (the instrument's trip), and a ramp may run at
-    most ``RAMP_RATE_MARGIN`` of ``tec.max_rise_c_per_min`` (the run's runaway guard).
+    ``tec.setpoint_margin_c`` below ``max_c`` (the instrument's trip), a ramp may run at
+    most ``RAMP_RATE_MARGIN`` of ``tec.max_rise_c_per_min`` (the run's runaway guard), and a
+    pluck (or a sweep's plucks) must keep the target on the probe's calibration chart.
     """
     tec, problems = setup.tec, []
     lo, hi = tec.limits.min_c, tec.limits.max_c - tec.setpoint_margin_c
@@ -781,6 +778,9 @@ def profile_problems(setup: Setup, steps) -> list[tuple[str, tuple]]:
                 problems.append((f"{t:g} C is outside [{lo:g}, {hi:g}] C (tec.limits, and setpoint_margin_c "
                                  f"= {tec.setpoint_margin_c:g} C below the trip max_c)", (i, field)))
                 break
+        off = _off_the_chart(setup, step.amplitude_m) if isinstance(step, (PluckStep, SweepStep)) else None
+        if off:
+            problems.append((off, (i, "amplitude_m")))
         rise = tec.max_rise_c_per_min
         if isinstance(step, (RampStep, SweepStep)) and rise is not None and step.rate_c_per_min > RAMP_RATE_MARGIN * rise:
             problems.append((f"rate_c_per_min {step.rate_c_per_min:g} is above {RAMP_RATE_MARGIN:g} x "
@@ -789,10 +789,18 @@ def profile_problems(setup: Setup, steps) -> list[tuple[str, tuple]]:
     return problems
 
 
-def check_profile(setup: Setup, steps, option: str = "profile") -> None:
-    """``UserError`` naming ``option`` for the first of ``profile_problems``; nothing sent anywhere."""
-    for message, _ in profile_problems(setup, steps):
-        raise UserError(f"{option}: {message}")
+def _off_the_chart(setup: Setup, amplitude_m: float) -> str | None:
+    """Why a pluck of ``amplitude_m`` takes the target off the probe's calibration chart, or None
+    (also when the chart is in a file the rig reads later)."""
+    chart = setup.sensor.calibration.chart()
+    if chart is None:
+        return None
+    lo, hi = chart.gap_range_m
+    gap = setup.sensor.standoff_m - setup.sensor.direction * amplitude_m
+    if lo <= gap <= hi:
+        return None
+    return (f"a pluck of {amplitude_m:g} m takes the target to a gap of {gap:g} m, off the "
+            f"{chart.side} side of the probe's calibration ({lo:g} .. {hi:g} m)")
 
 
 def _where(loc) -> str:

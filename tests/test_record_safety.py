@@ -233,3 +233,18 @@ def test_sweep_command_records_one_run(tmp_path, capsys):
         assert [e.kind for e in run.events].count("decay_end") == 2
     code, _, err = run_cli(capsys, "sweep", "--setup", CONFIG2, "--temperatures", "300:400:3", "--no-pace")
     assert code == 2 and "--temperatures: 350 C is outside [0, 345] C" in error_line(err)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--amplitude", "inf"], "--amplitude: Input should be a finite number"),
+    (["--rate", "inf"], "--rate: Input should be a finite number"),
+    (["--amplitude", "0.01"], "--amplitude: a pluck of 0.01 m takes the target to a gap of -0.004 m, off the far side"),
+    (["--amplitude", "5"], "--amplitude: Input should be less than or equal to 1"),
+])
+def test_bad_sweep_values_are_one_line_exit_2_and_nothing_written(tmp_path, capsys, monkeypatch, args, message):
+    """The sweep's step is checked as a setup's sweep step is (limits, finite values, the plucks on
+    the probe's chart), each problem named by its flag, before a file exists."""
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run_cli(capsys, "sweep", "--setup", CONFIG2, "--temperatures", "315,300", "--no-pace", *args)
+    assert code == 2 and message in error_line(err)
+    assert list(tmp_path.iterdir()) == []

@@ -99,10 +99,26 @@ def simulate(setup: Setup, duration_s: float, options: RunOptions) -> Outcome:
     return run_lab(setup, lambda lab: run_setup(lab, setup, duration), options, scheduled_plucks=not setup.profile)
 
 
-def sweep(setup: Setup, temperatures_c: Sequence[float], options: RunOptions, **sweep_options) -> Outcome:
-    """``fpse-lab sweep``: ``lab.sweep(temperatures_c, **sweep_options)`` in one run; the
-    temperatures and the ramp rate are checked against the setup before anything starts."""
-    from ..setupfile import SweepStep, check_profile
+SWEEP_FLAGS = {"temperatures_c": "--temperatures", "rate_c_per_min": "--rate", "amplitude_m": "--amplitude",
+               "plucks": "--plucks", "settle_within_c": "--settle-within", "settle_for_s": "--settle-for",
+               "timeout_s": "--timeout"}
 
-    check_profile(setup, [SweepStep(step="sweep", temperatures_c=list(temperatures_c), **sweep_options)], "--temperatures")
+
+def sweep(setup: Setup, temperatures_c: Sequence[float], options: RunOptions, **sweep_options) -> Outcome:
+    """``fpse-lab sweep``: ``lab.sweep(temperatures_c, **sweep_options)`` in one run; the step is
+    validated as a setup's ``sweep`` step is (``setupfile.SweepStep``, ``profile_problems``:
+    limits, ramp rate, the plucks on the probe's chart) before anything starts, each problem
+    named by its command-line flag."""
+    from pydantic import ValidationError
+
+    from ..setupfile import SweepStep, profile_problems
+
+    try:
+        step = SweepStep(step="sweep", temperatures_c=list(temperatures_c), **sweep_options)
+    except ValidationError as exc:
+        e = exc.errors()[0]
+        field = str(e["loc"][0]) if e["loc"] else ""
+        raise UserError(f"{SWEEP_FLAGS.get(field, field)}: {e['msg']}, got {e.get('input')!r}") from None
+    for message, (_, field) in profile_problems(setup, [step]):
+        raise UserError(f"{SWEEP_FLAGS.get(field, field)}: {message}")
     return run_lab(setup, lambda lab: lab.sweep(temperatures_c, **sweep_options), options)

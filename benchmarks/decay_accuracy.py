@@ -27,6 +27,13 @@ Estimators, on the same records:
 * ``lmfit``: a plain lmfit fit of ``c + A exp(-sigma t) cos(omega t + phi)`` from the true
   release (what a scientist gets by eye), started from the FFT peak and the first two peaks,
   lmfit's standard errors (scaled by the reduced chi-square);
+* ``oracle``: not a peer but the reference for what the bound promises: the maximum-likelihood
+  fit of the model that made the record (offset, the drift and limit cycle where the cell has
+  them), from the true release, started at the truth, in the cell's noise model (AR(1): exactly
+  whitened with the true coefficient), by scipy's ``least_squares``; its errors from the
+  Gauss-Newton covariance scaled by the residual variance. Where even the oracle misses the
+  RMSE goal the bound is not attainable there (the estimation is far from linear: a decay over
+  in a period or two), and the goal line says so;
 * ``n4sid``: nfoursid (N4SID, the subspace method of MATLAB's toolbox) from the true release,
   block-averaged to about 20 samples per period, a constant input for the offset, rank 2 (one
   mode; 4 when the cell has a limit cycle); no standard errors.
@@ -34,7 +41,9 @@ Estimators, on the same records:
 Printed per cell: bias (% of the truth), RMSE / sqrt(CRB) and 95 % coverage (|error| <= 1.96
 stderr) for zeta and f_n, the largest |error| / stderr, wrong regimes (fpse: the channel's
 ``regime`` against ``decay`` or ``decay_to_limit_cycle``), failures, and the samples of the
-decay identify dropped at its start (median; negative: it included hold samples). Then the
+decay identify dropped at its start (median; negative: it included hold samples); the cell's
+JSON also holds fpse's RMSE over the trials with and without the pluck event
+(``zeta_rmse_crb_event``, ``..._no_event``: what finding the release costs). Then the
 goals: RMSE <= 1.2 sqrt(CRB) (40-60 dB) or <= 2 (20 dB), coverage 90-98 %, no error beyond
 5 stderr, regimes right in >= 99 %, fpse at least as accurate as each peer.
 
@@ -84,7 +93,8 @@ DRIFTS = (0.0, 0.05)
 LIMIT_CYCLES = (0.0, 0.1)
 AR_CORNER_HZ = 50.0
 Q_STEP = 20.0 / 2**16 / 0.2  # 16-bit ADC over +-10 V, amplitude 0.2 V: step in amplitudes
-ESTIMATORS = ("fpse", "lmfit", "n4sid")
+ESTIMATORS = ("fpse", "oracle", "lmfit", "n4sid")
+PEERS = ("lmfit", "n4sid")
 
 
 @dataclass
@@ -131,17 +141,19 @@ def make_record(cell: dict, rng) -> dict:
         x[n_hold:] += cell["lc"] * np.cos(wn * tt - psi)
     x[:n_hold] = x[n_hold]
     drift = cell["drift"] * rng.choice([-1.0, 1.0])
+    params = [offset, drift / dur, 1.0, phase, s, wd, lc.amplitude if lc else 0.0,
+              lc.phase_rad if lc else 0.0, wn]
     x += drift * (t - tr) / dur
     sigma = 1 / math.sqrt(2) / 10 ** (cell["snr"] / 20)
     if cell["noise"] == "ar1":
         model = ar1_with_corner(sigma, AR_CORNER_HZ, FS)
-        phi = model.coefficients[0]
+        phi = float(model.coefficients[0])
         e = model.innovation_std * rng.standard_normal(n)
         e[0] = sigma * rng.standard_normal()
         from scipy.signal import lfilter
         w = lfilter([1.0], [1.0, -phi], e)
     else:
-        model = white(sigma)
+        model, phi = white(sigma), 0.0
         w = sigma * rng.standard_normal(n)
     x = x + w
     if cell["noise"] == "q16":
@@ -149,7 +161,8 @@ def make_record(cell: dict, rng) -> dict:
         model = white(math.sqrt(sigma**2 + Q_STEP**2 / 12))
     bound = cramer_rao_bound(tt, offset, [mode], model.std, baseline_order=1 if drift else 0,
                              sustained=lc, noise=model)[0]
-    return {"x": x, "n_hold": n_hold, "release_s": tr, "bound": bound, "truth": (zeta, fn)}
+    return {"x": x, "n_hold": n_hold, "release_s": tr, "bound": bound, "truth": (zeta, fn),
+            "params": params, "ar_phi": phi}
 
 
 def run_fpse(rec: dict, with_event: bool) -> dict:
@@ -163,7 +176,7 @@ def run_fpse(rec: dict, with_event: bool) -> dict:
         return {"failed": out.get("error") or "no decay", "regime": out.get("regime")}
     first = next((s["decay"] for s in out["segments"] if s.get("decay")), d)
     return {"zeta": d["zeta"], "zeta_se": d["zeta_stderr"], "fn": d["fn_hz"], "fn_se": d["fn_stderr_hz"],
-            "regime": out["regime"], "discarded": (first["release"]["time_s"] - rec["release_s"]) * FS}
+            "regime": out["regime"], "event": with_event, "discarded": (first["release"]["time_s"] - rec["release_s"]) * FS}
 
 
 def run_lmfit(rec: dict) -> dict:
@@ -200,6 +213,42 @@ def run_lmfit(rec: dict) -> dict:
     i, j = names.index("sigma"), names.index("omega")
     cov = r.covar[np.ix_([i, j], [i, j])]
     me = ModeEstimate.from_sigma_omega(r.params["sigma"].value, abs(r.params["omega"].value), cov)
+    return {"zeta": me.zeta, "zeta_se": me.zeta_stderr, "fn": me.fn_hz, "fn_se": me.fn_stderr_hz}
+
+
+def run_oracle(rec: dict, cell: dict) -> dict:
+    from scipy.optimize import least_squares
+
+    y = rec["x"][rec["n_hold"]:]
+    t = np.arange(y.size) / FS
+    truth = rec["params"]
+    phi = rec["ar_phi"]
+
+    def whitened(r):
+        if not phi:
+            return r
+        return np.concatenate([[r[0] * math.sqrt(1 - phi**2)], r[1:] - phi * r[:-1]])
+
+    def model(p):
+        c, d, a, ph, s, wd, b, psi, wl = p
+        return c + d * t + a * np.exp(-s * t) * np.cos(wd * t - ph) + b * np.cos(wl * t - psi)
+
+    free = [0, 2, 3, 4, 5] + ([1] if truth[1] else []) + ([6, 7, 8] if truth[6] else [])
+    p0 = np.array(truth, dtype=float)
+
+    def resid(q):
+        p = p0.copy()
+        p[free] = q
+        return whitened(y - model(p))
+
+    try:
+        r = least_squares(resid, p0[free], method="lm", x_scale="jac")
+    except Exception as exc:  # noqa: BLE001 - a failure is a result
+        return {"failed": str(exc)}
+    dof = max(y.size - len(free), 1)
+    cov = np.linalg.pinv(r.jac.T @ r.jac) * float(r.fun @ r.fun) / dof
+    i, j = free.index(4), free.index(5)
+    me = ModeEstimate.from_sigma_omega(r.x[i], abs(r.x[j]), cov[np.ix_([i, j], [i, j])])
     return {"zeta": me.zeta, "zeta_se": me.zeta_stderr, "fn": me.fn_hz, "fn_se": me.fn_stderr_hz}
 
 
@@ -247,7 +296,8 @@ def run_cell(args) -> dict:
                 except Exception as exc:  # noqa: BLE001 - a crash is counted, not hidden
                     row = {"failed": f"{type(exc).__name__}: {exc}"}
             else:
-                row = run_lmfit(rec) if e == "lmfit" else run_n4sid(rec, cell)
+                row = {"lmfit": run_lmfit, "n4sid": run_n4sid, "oracle": run_oracle}[e](*(
+                    (rec,) if e == "lmfit" else (rec, cell)))
             seconds[e] += time.perf_counter() - t0
             rows[e].append({**row, "trial": k})
     crb = np.sqrt(np.mean(bounds, axis=0))
@@ -293,7 +343,13 @@ def _stats(rows: list[dict], cell: dict, crb) -> dict:
         se = np.array([r[f"{q}_se"] if r[f"{q}_se"] is not None else np.nan for r in ok], dtype=float)
         has_se = np.isfinite(se) & (se > 0)
         z = np.abs(err[has_se]) / se[has_se]
+        by_event = {}
+        for name, flag in (("event", True), ("no_event", False)):
+            sel = np.array([r.get("event") is flag for r in ok])
+            if sel.any():
+                by_event[f"{q}_rmse_crb_{name}"] = math.sqrt(np.mean(err[sel] ** 2)) / bound
         out.update({
+            **by_event,
             f"{q}_bias_pct": 100 * float(np.mean(err)) / truth[q],
             f"{q}_rmse_crb": rmse / bound,
             f"{q}_rmse_crb_se": rmse_se / bound,
@@ -344,7 +400,13 @@ def goals(cells: list[dict]) -> list[str]:
         for q in ("zeta", "fn"):
             r, se = s[f"{q}_rmse_crb"], s[f"{q}_rmse_crb_se"]
             if r is not None and r - 2 * se > limit:
-                lines.append(f"MISSED {q} RMSE {r:.2f} ± {se:.2f} x sqrt(CRB) > {limit}: {key}")
+                o = c["stats"].get("oracle", {})
+                orr, ose = o.get(f"{q}_rmse_crb"), o.get(f"{q}_rmse_crb_se")
+                note = ""
+                if orr is not None:
+                    note = (f" (the oracle {orr:.2f}: the bound is not attained there)" if orr - 2 * ose > limit
+                            else f" (the oracle {orr:.2f})")
+                lines.append(f"MISSED {q} RMSE {r:.2f} ± {se:.2f} x sqrt(CRB) > {limit}{note}: {key}")
             cov = s[f"{q}_coverage"]
             if cov is not None and n:
                 band = 1.96 * math.sqrt(0.95 * 0.05 / n)
@@ -353,7 +415,7 @@ def goals(cells: list[dict]) -> list[str]:
             mz = s[f"{q}_max_z"]
             if mz is not None and mz > 5:
                 lines.append(f"MISSED {q} an answer {mz:.1f} stderr off: {key}")
-            for peer in ("lmfit", "n4sid"):
+            for peer in PEERS:
                 if peer not in c["stats"]:
                     continue
                 p = c["stats"][peer]
@@ -409,11 +471,11 @@ def main():
     ap.add_argument("--out", type=Path, help="one JSON file per cell in this folder; cells already there are "
                                             "not run again (a long grid resumes where it stopped)")
     ap.add_argument("--report", action="store_true", help="only print the table of the cells in --out")
-    ap.add_argument("--no-peers", action="store_true", help="fpse-lab only (no lmfit, N4SID): for development")
+    ap.add_argument("--no-peers", action="store_true", help="fpse-lab and the oracle only (no lmfit, N4SID)")
     args = ap.parse_args()
     if args.no_peers:
         global ESTIMATORS
-        ESTIMATORS = ("fpse",)
+        ESTIMATORS = ("fpse", "oracle")
     cells = grid(args.quick, args.cells)
     started = time.perf_counter()
     results, todo = [], cells

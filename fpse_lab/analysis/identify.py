@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 import unicodedata
 import warnings
+from dataclasses import replace
 from typing import Iterable, Mapping
 
 import numpy as np
@@ -42,7 +43,7 @@ from fpse_lab.analysis.channel import Channel
 from fpse_lab.analysis.dsp import chi2_sf
 from fpse_lab.analysis.decay import fit_damped_sinusoids
 from fpse_lab.analysis.methods import (
-    METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, decay_model,
+    KEEP_TESTS, METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, decay_model,
     limit_cycle_significant, refit_model, unaveraged, with_secondary,
 )
 from fpse_lab.analysis.modal import NotIdentifiable
@@ -114,7 +115,7 @@ def decay_dict(a: DecayAnalysis, t0_s: float) -> dict:
 
 
 def _lc_p(a: DecayAnalysis) -> float:
-    tests = [t for t in a.tests if t.component == "limit cycle" and t.kind == "wald"]
+    tests = [t for t in a.tests if t.component == "limit cycle" and t.kind in KEEP_TESTS]
     return tests[-1].p_value if tests else math.nan
 
 
@@ -367,13 +368,23 @@ def _identify_channel(name: str, ch: Channel, events: list, max_modes: int) -> d
                                 f"({env.noise_std:.3g} {ch.units} rms)")
     rows, decays, analyses, errors = [], [], [], []
     previous = None  # the last decay's model: the first model of the next (plucks of one rig repeat)
-    for seg in segments:
+    segments, k = list(segments), 0
+    while k < len(segments):
+        seg = segments[k]
+        k += 1
         row = _segment_row(seg, fs, ch.t0_s)
         extra = []
         try:
             if seg.regime == "decay":
                 parts = _analyze_decay_segment(ch, seg, env.noise_std, events, max_modes, previous)
                 a, t0, release = min(parts, key=lambda p: p[0].chosen.zeta_stderr / abs(p[0].chosen.zeta))
+                n_rec = _recovery(segments[k:], seg.stop, a, ch, events)
+                if n_rec:  # the limit cycle coming back after the decay cancelled it: the decay's record
+                    seg = replace(seg, stop=segments[k + n_rec - 1].stop)
+                    k += n_rec
+                    row = _segment_row(seg, fs, ch.t0_s)
+                    parts = _analyze_decay_segment(ch, seg, env.noise_std, events, max_modes, a.fit)
+                    a, t0, release = min(parts, key=lambda p: p[0].chosen.zeta_stderr / abs(p[0].chosen.zeta))
                 row["decay"] = decay_dict(a, t0)
                 row["decay"]["release"] = release
                 if release["time_s"] is not None and release["time_s"] < row["start_s"]:
@@ -430,6 +441,34 @@ def _identify_channel(name: str, ch: Channel, events: list, max_modes: int) -> d
         "segments": rows,
         "warnings": channel_warnings,
     }
+
+
+def _recovery(following: list[Segment], after: int, a: DecayAnalysis, ch: Channel, events: list) -> int:
+    """How many of the segments ``following`` a decay are its limit cycle coming back: a decay
+    that cancels a limit cycle of its frequency (|u e^(-s t) + c| with u and c in opposite
+    phase) dips to the noise and recovers at the decay's rate, so the segmentation ends the
+    decay at the dip and calls the rest a growth. Those are the growing and limit-cycle pieces
+    that come before any other decay or pluck event (after raw sample ``after``, the
+    decay's end) and oscillate at the decay's significant
+    limit cycle (``_same_cycle``); the decay's record is all of them (the cycle after the dip
+    is most of what determines the cycle, and through it the decay)."""
+    fit = a.raw_fit
+    if fit is None or not fit.structure.sustained or not limit_cycle_significant(a):
+        return 0
+    lc = _limit_cycle_dict(a)
+    n = 0
+    for seg in following:
+        if (seg.regime not in ("growing", "limit_cycle") or _pluck_near(events, ch, after, seg.stop) is not None
+                or not _same_cycle(lc["frequency_hz"], lc["amplitude"], seg.frequency_hz, seg.amplitude)):
+            break
+        n += 1
+    return n
+
+
+def _same_cycle(f0: float, a0: float, f1: float, a1: float) -> bool:
+    """Whether an oscillation at ``f1`` of amplitude ``a1`` is the limit cycle of frequency ``f0``
+    and amplitude ``a0`` coming back (within 3 % of its frequency, at most 1.5 x its amplitude)."""
+    return abs(f1 - f0) <= 0.03 * f0 and a1 <= 1.5 * a0
 
 
 def _drop_pluck_rises(rows: list[dict]) -> list[dict]:
@@ -780,8 +819,7 @@ def _recovers(cycle: dict, growing: dict) -> bool:
     a0, a1 = cycle.get("amplitude"), growing.get("amplitude")
     if not (f0 and f1 and a0 and a1):
         return False
-    return (growing["start_s"] - cycle["stop_s"] <= 3.0 / f0 and abs(f1 - f0) <= 0.03 * f0
-            and a1 <= 1.5 * a0)
+    return growing["start_s"] - cycle["stop_s"] <= 3.0 / f0 and _same_cycle(f0, a0, f1, a1)
 
 
 def _main_oscillation(rows: list[dict]) -> dict | None:

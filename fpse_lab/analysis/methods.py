@@ -84,6 +84,7 @@ LIMIT_CYCLE_MODEL_ALPHA = 1e-2  # ... but it enters the model already at this le
                                 # decay's own frequency is nearly degenerate with it, and a decay's
                                 # error without a cycle the data hint at would be far too small
 MAX_ROUNDS = 5
+KEEP_TESTS = ("wald", "likelihood_ratio")  # the tests that keep a component in the model
 
 
 @dataclass(frozen=True)
@@ -453,7 +454,7 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
             stat /= cal
             tests.append(ComponentTest(name, "wald", stat, dof, searched.get(name, 1.0), thr, stat > thr, rnd, cal))
             if stat <= thr and (drop is None or stat / thr < drop[2]):
-                drop = (name, which, stat / thr, stat, dof)
+                drop = (name, which, stat / thr, stat, dof, thr)
         passed, best = {}, {}
         for c in cands:  # several starts of a damped mode: the one that explains most
             stat = step.score(whiten(c.columns, nm))
@@ -514,9 +515,17 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
         if (new is not None and drop is not None and _same_noise(nm, fit.noise, y.size)
                 and st.n_params < fit.structure.n_params):
             # a component dropped costs about its Wald statistic; far more, and the fit without
-            # it went to another minimum (a heavy decay's mode taken by the cycle): kept
+            # it went to another minimum (a heavy decay's mode taken by the cycle): kept. Kept
+            # too when that cost, the likelihood ratio, passes the test the Wald statistic failed:
+            # the Wald test is the local approximation of it, and fails where the component is
+            # nearly degenerate with the decay (a small cycle at the decay's own frequency)
             rise = (new.whitened_rss - fit.whitened_rss) / step.s2
-            if rise > drop[3] + 3 * math.sqrt(2 * drop[4]) + 5:
+            name, dof, thr = drop[0], drop[4], drop[5]
+            cal = _local_noise(step, t, fit.omega_lc()[0], nm) if name == "limit cycle" and rise > thr else 1.0
+            if rise / cal > thr:
+                tests.append(ComponentTest(name, "likelihood_ratio", rise / cal, dof, searched.get(name, 1.0), thr,
+                                           True, rnd, cal))
+            if rise > drop[3] + 3 * math.sqrt(2 * dof) + 5 or rise / cal > thr:
                 new = None
         if st.sustained and not fit.structure.sustained and st.n_modes == fit.structure.n_modes:
             # the model without the cycle made its main mode a compromise with it (slower, at
@@ -639,8 +648,9 @@ def limit_cycle_significant(a: "DecayAnalysis") -> bool:
     if a.fit is None or not a.fit.structure.sustained:
         return False
     tests = [t for t in a.tests if t.component == "limit cycle"]
-    # the Wald test of the model that holds it, else the score test that just added it
-    tests = [t for t in tests if t.kind == "wald"] or [t for t in tests if t.passed]
+    # the Wald test of the model that holds it (or the likelihood ratio that kept it when the
+    # Wald test failed), else the score test that just added it
+    tests = [t for t in tests if t.kind in KEEP_TESTS] or [t for t in tests if t.passed]
     return bool(tests) and bool(tests[-1].p_value < LIMIT_CYCLE_ALPHA)
 
 

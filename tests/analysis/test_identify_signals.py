@@ -10,8 +10,10 @@ import pytest
 from scipy.signal import lfilter
 
 from fpse_lab.analysis.channel import ArrayChannel
+from fpse_lab.analysis.crb import cramer_rao_bound
 from fpse_lab.analysis.decay import DampedSinusoid
 from fpse_lab.analysis.identify import identify
+from fpse_lab.analysis.methods import decay_model
 from fpse_lab.analysis.noise import ar1_with_corner, fit_ar, white, whiten
 
 FS = 1000.0
@@ -111,6 +113,44 @@ def test_decay_cancelling_its_limit_cycle_is_one_decay(rng):
     assert ch["regime"] == "decay_to_limit_cycle"
     assert ch["decay"]["n_decays"] == 1
     assert abs(ch["decay"]["zeta"] - 0.05) < 4 * ch["decay"]["zeta_stderr"]
+
+
+def test_decay_cancelling_its_limit_cycle_keeps_the_cycle_after_the_dip(rng):
+    """A very light decay (zeta 0.005, 24 Hz) in antiphase with its limit cycle: the envelope
+    stays below the noise floor for longer than a dip is bridged, so the segmentation ends the
+    decay there and calls the cycle's recovery a growth. The decay's record is the whole record
+    (one decay, regime decay_to_limit_cycle), and its f_n as well determined as the record
+    allows: a standard error within 1.5 x the Cramer-Rao bound of the whole record (from the
+    dip only: 30 x), the truth within 4 of them."""
+    zeta, fn = 0.005, 24.0
+    x, truth = _pluck(rng, zeta, fn, 40, lc=0.1, phase=1.0 + math.pi, duration=6.6)
+    ch = _decay(x)
+    assert ch["regime"] == "decay_to_limit_cycle"
+    assert [r["regime"] for r in ch["segments"]] == ["decay", "limit_cycle"]
+    d = ch["decay"]
+    assert d["duration_s"] > 6.0
+    bound = cramer_rao_bound(truth["t"], 1.0, [truth["mode"]], truth["noise"].std, sustained=truth["lc"],
+                             noise=truth["noise"])[0]
+    assert d["fn_stderr_hz"] < 1.5 * bound.fn_stderr_hz
+    assert abs(d["fn_hz"] - fn) < 4 * d["fn_stderr_hz"]
+    assert abs(d["zeta"] - zeta) < 4 * d["zeta_stderr"]
+
+
+@pytest.mark.parametrize("seed", [7, 21])
+def test_cycle_kept_by_its_likelihood_ratio_where_the_wald_test_fails(seed):
+    """A 1.59 Hz decay at zeta 0.005 over its one time constant (20 s) into a 10 % limit cycle at
+    20 dB: the cycle is about 5 of its Cramer-Rao errors, and the fit with it puts a small cycle
+    near the decay's frequency, where the amplitude's local (Wald) error is several times what
+    the likelihood says. Records (these seeds) where the Wald test dropped the cycle although
+    the fit without it costs more than the threshold: the model keeps it (the likelihood ratio
+    passes), and the decay's errors cover the truth (without the cycle: 21-39 stderr off)."""
+    x, _ = _pluck(np.random.default_rng(seed), 0.005, 1.59, 20, lc=0.1, duration=20.0)
+    dm = decay_model(x[300:], FS)
+    assert dm.fit.structure.sustained
+    assert any(t.component == "limit cycle" and t.kind == "likelihood_ratio" and t.passed for t in dm.tests)
+    m = dm.fit.mode(0)
+    assert abs(m.zeta - 0.005) < 3 * m.zeta_stderr
+    assert abs(m.fn_hz - 1.59) < 3 * m.fn_stderr_hz
 
 
 def test_two_periods_identify(rng):

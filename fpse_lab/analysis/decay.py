@@ -165,6 +165,7 @@ class Terms:
         k = st.n_modes
         with np.errstate(over="ignore", invalid="ignore"):  # trial steps may grow without bound
             e = np.exp(np.outer(t, -self.theta[0:2 * k:2] + 1j * self.theta[1:2 * k:2]))
+        self.e = e  # exp((-sigma + i omega) t): the basis is its real and imaginary part
         self.ec, self.es = e.real, e.imag
         if st.sustained:
             wl = t * self.theta[2 * k]
@@ -196,8 +197,10 @@ class Terms:
         a, b = beta[nb:nb + 2 * k:2], beta[nb + 1:nb + 2 * k:2]
         D = np.empty((t.size, st.n_nonlinear))
         with np.errstate(over="ignore", invalid="ignore"):
-            D[:, 0:2 * k:2] = -t[:, None] * (self.ec * a + self.es * b)
-            D[:, 1:2 * k:2] = t[:, None] * (self.ec * b - self.es * a)
+            # a e cos + b e sin = Re[(a - i b) e]: d/d sigma = Re[-t (a - i b) e], d/d omega = Re[i t (a - i b) e]
+            z = (t[:, None] * self.e) * (a - 1j * b)
+            D[:, 0:2 * k:2] = -z.real
+            D[:, 1:2 * k:2] = -z.imag
         if st.sustained:
             al, bl = beta[nb + 2 * k], beta[nb + 2 * k + 1]
             D[:, 2 * k] = t * (bl * self.lc - al * self.ls)
@@ -241,6 +244,7 @@ class StructuredFit:
     t_range: tuple[float, float] = (0.0, 1.0)  # first and last sample time: the baseline's u = -1, 1
     whitened_residual: np.ndarray | None = None
     whitened_jacobian: np.ndarray | None = None  # N x n_params, the order of ``cov``
+    jacobian: np.ndarray | None = None  # the same, not whitened (``terms(t).jacobian(beta)`` at the record's times)
     local_cov: np.ndarray | None = None  # the fit's own covariance where ``cov`` was widened (None: ``cov``)
 
     @property
@@ -399,7 +403,9 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
         dt = (t[-1] - t[0]) / (n - 1)
         if dt > 0 and abs((t[1] - t[0]) - dt) <= 1e-6 * dt:
             band = math.pi / dt
-            folded[1:2 * k:2] = np.abs(np.mod(theta[1:2 * k:2] + band, 2 * band) - band)
+            w = theta[1:2 * k:2]
+            # only those outside: inside, the fold is w again but for its rounding (and a refit)
+            folded[1:2 * k:2] = np.where((w < 0) | (w > band), np.abs(np.mod(w + band, 2 * band) - band), w)
     flipped = bool(np.any(folded[1:2 * k:2] != theta[1:2 * k:2]) or (st.sustained and theta[2 * k] < 0))
     theta = folded  # (omega -> -omega with b -> -b is the same signal)
     if st.sustained:
@@ -412,7 +418,8 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
     beta = _triangular_solve(r, qty)
     if not np.all(np.isfinite(beta)):
         raise NotIdentifiable("least squares gave no finite amplitudes")
-    Jw = np.hstack([q @ r, whiten(terms.nonlinear_derivatives(beta), noise)])
+    D = terms.nonlinear_derivatives(beta)
+    Jw = np.hstack([q @ r, whiten(D, noise)])
     dof = n - st.n_params
     bread = inverse_normal(Jw)
     p_white = ljung_box(autocovariance(ew, 20), ew.size, st.n_params)
@@ -425,13 +432,14 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
         ratio = float(np.max(np.diag(nw)[nl] / np.diag(cov)[nl])) if nl.size else 1.0
         if ratio > 1.0:
             cov, kind = cov * ratio, "newey_west"
-    residual = y - terms.basis() @ beta
+    basis = terms.basis()
+    residual = y - basis @ beta
     # The noise model's shape is the one given; its scale is what the residuals say.
     s_e = math.sqrt(rss / dof) if dof > 0 else noise.innovation_std
     if noise.innovation_std > 0 and math.isfinite(s_e):
         noise = dataclasses.replace(noise, std=noise.std * s_e / noise.innovation_std, innovation_std=s_e)
     return StructuredFit(st, beta, theta, cov, noise, residual, rss, int(n), int(nfev), kind, p_white,
-                         t_range, ew, Jw)
+                         t_range, ew, Jw, np.hstack([basis, D]))
 
 
 def _triangular_solve(r: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -623,12 +631,13 @@ def _alternating_extrema(x: np.ndarray, period: float) -> np.ndarray:
     order = np.argsort(idx)
     out: list[int] = []
     last_kind = 0.0
-    for i, k in zip(idx[order], kind[order]):
+    v = x.tolist()  # Python floats: the loop indexes single samples
+    for i, k in zip(idx[order].tolist(), kind[order].tolist()):
         if k == last_kind:  # two maxima (or minima) in a row: keep the more extreme
-            if k * x[i] > k * x[out[-1]]:
-                out[-1] = int(i)
+            if k * v[i] > k * v[out[-1]]:
+                out[-1] = i
             continue
-        out.append(int(i))
+        out.append(i)
         last_kind = k
     return np.array(out, dtype=int)
 
@@ -650,6 +659,6 @@ def _refine_extrema(x: np.ndarray, idx: np.ndarray, half: int, noise_std: float)
     g_v = np.stack([np.ones_like(c0), vertex, vertex**2], axis=1)  # d value / d c at the vertex
     with np.errstate(divide="ignore", invalid="ignore"):
         g_t = np.stack([np.zeros_like(c0), -1 / (2 * c2), c1 / (2 * c2**2)], axis=1)
-    var_v = noise_std**2 * np.einsum("ij,jk,ik->i", g_v, UtU_inv, g_v)
-    var_t = noise_std**2 * np.einsum("ij,jk,ik->i", g_t, UtU_inv, g_t)
+    var_v = noise_std**2 * np.einsum("ij,ij->i", g_v @ UtU_inv, g_v)
+    var_t = noise_std**2 * np.einsum("ij,ij->i", g_t @ UtU_inv, g_t)
     return idx + vertex, value, var_t, var_v

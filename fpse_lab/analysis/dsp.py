@@ -213,15 +213,17 @@ def peaks(x: np.ndarray, distance: int = 1) -> np.ndarray:
     idx = local_maxima(x)
     if distance <= 1 or idx.size < 2:
         return idx
-    keep = np.ones(idx.size, dtype=bool)
-    for i in np.argsort(-np.asarray(x)[idx], kind="stable"):
-        if not keep[i]:
-            continue
-        lo = np.searchsorted(idx, idx[i] - distance, side="right")
-        hi = np.searchsorted(idx, idx[i] + distance, side="left")
-        keep[lo:hi] = False
-        keep[i] = True
-    return idx[keep]
+    # each maximum's neighbours closer than ``distance`` ([lo, hi) in idx) found at once; the
+    # loop, highest first, on Python lists (one small step per maximum)
+    los = np.searchsorted(idx, idx - distance, side="right").tolist()
+    his = np.searchsorted(idx, idx + distance, side="left").tolist()
+    keep = [True] * idx.size
+    for i in np.argsort(-np.asarray(x)[idx], kind="stable").tolist():
+        if keep[i]:
+            lo, hi = los[i], his[i]
+            keep[lo:hi] = [False] * (hi - lo)
+            keep[i] = True
+    return idx[np.array(keep, dtype=bool)]
 
 
 def runs(mask: np.ndarray) -> list[tuple[int, int]]:

@@ -646,11 +646,13 @@ def _prediction_var(fit, t: np.ndarray) -> np.ndarray:
     order, the local curvature's: not one widened for a limit cycle at the decay's frequency):
     what extrapolating it back from where it was fitted leaves uncertain."""
     J = fit.terms(t).jacobian(fit.beta)
-    return np.maximum(np.einsum("ij,jk,ik->i", J, fit.curvature_cov, J), 0.0)
+    return np.maximum(np.einsum("ij,ij->i", J @ fit.curvature_cov, J), 0.0)  # diag(J C J^T)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """[start, stop) of the runs of True in ``mask``."""
+    if mask.all():  # the usual record: no NaN in it
+        return [(0, mask.size)] if mask.size else []
     d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
 

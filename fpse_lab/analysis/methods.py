@@ -54,6 +54,7 @@ include its bias.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 
@@ -141,7 +142,7 @@ class DecayAnalysis:
     secondary: bool = True  # whether the methods other than least squares ran
     max_modes: int = 3
 
-    @property
+    @functools.cached_property  # made once: the JSON asks for it many times
     def raw_fit(self) -> StructuredFit | None:
         """``fit`` as the model of the raw samples (amplitudes without the block-mean gain)."""
         if self.fit is None:
@@ -402,8 +403,9 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
                else None) or _try(t, y, start.theta, start.structure, nm0, duration, region)
         i = primary_mode(start, start.t_range[1] - start.t_range[0])
         start = (float(start.theta[2 * i]), float(start.theta[2 * i + 1]))
-    starts = [start] if start is not None else []
-    starts.append((_energy_decay_rate(y, fs, omega0), omega0))
+    # the main mode's start from the energy's decay: computed only where a fit starts from it
+    energy_start = functools.cache(lambda: (_energy_decay_rate(y, fs, omega0), omega0))
+    starts = ([start] if start is not None else []) + ([energy_start()] if fit is None else [])
     # a decay that settles into a limit cycle: one mode alone would take the cycle (it holds
     # more of the record's energy), so the first model holds both when the record's second
     # half oscillates in the peak region (the tests drop the cycle again if it is not there)
@@ -427,7 +429,7 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
         raise NotIdentifiable("least squares: no start converged to an oscillating mode")
     stray = _stray_cycle(t, y, fit, duration, region)
     if stray is not fit:
-        fit = stray or _try(t, y, list(starts[-1]), first, None, duration, region)
+        fit = stray or _try(t, y, list(energy_start()), first, None, duration, region)
         if fit is None:
             raise NotIdentifiable("least squares: no start converged to an oscillating mode")
     fitted = [_described(fit)]
@@ -441,7 +443,7 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
         searched["limit cycle"] = max(1.0, (band[1] - band[0]) * duration)
         cands = [c for c in _candidates(t, fit, fs, region, max_modes, limit_cycle, noise)
                  if dropped.get(c.name) != fit.noise.describe()]
-        J = fit.terms(t).jacobian(fit.beta)
+        J = fit.jacobian
         nm = _noise_model(fit, J, cands)
         step = _GaussNewton(fit, J, nm)
         tests = []
@@ -487,7 +489,7 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
                                        chi2_isf(TEST_ALPHA, 1), False, rnd))
             w_cycle = float(theta[2 * i + 1])
             theta = theta.copy()
-            theta[2 * i:2 * i + 2] = starts[-1]
+            theta[2 * i:2 * i + 2] = energy_start()
             st, theta = replace(st, sustained=True), np.append(theta, w_cycle)
             drop, passed = None, {}
             failed.add("steady")  # once
@@ -523,7 +525,7 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
             # a frequency between): the cycle also added to the first start of the main mode
             i = primary_mode(fit, duration, region)
             alt = theta.copy()
-            alt[2 * i:2 * i + 2] = starts[-1]
+            alt[2 * i:2 * i + 2] = energy_start()
             other = _try(t, y, alt, st, nm, duration, region)
             if other is not None and (new is None or other.whitened_rss < new.whitened_rss):
                 new = other

@@ -9,7 +9,6 @@ record, stores the result in the run file when asked, and returns an ``IdentifyR
 
 from __future__ import annotations
 
-import copy
 import math
 import os
 import warnings
@@ -170,7 +169,6 @@ def _identify_channel(name: str, ch, events, source: str, max_modes: int) -> dic
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         out = analysis.identify({name: ch}, events, source=source, max_modes=max_modes)["channels"][name]
-    out = copy.deepcopy(out)
     known = set(out.get("warnings") or [])
     for w in caught:
         text = str(w.message)

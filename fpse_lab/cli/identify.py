@@ -65,7 +65,8 @@ def cmd_identify(args) -> int:
     if not identified:
         return EXIT_USAGE
     if args.json:  # several inputs: one entry per file, a file that could not be read with its "error"
-        print_json([r.to_dict() for r in results] + failed_files if several else results[0].to_dict())
+        # each result's data as it is: print_json makes the strict-JSON copy (to_dict's) on the way out
+        print_json([r.data for r in results] + failed_files if several else results[0].data)
     else:
         print("\n\n".join(r.text() for r in results))
     return EXIT_FAILED if errors else EXIT_OK

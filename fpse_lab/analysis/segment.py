@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from typing import Iterable
 
 import numpy as np
@@ -228,7 +229,10 @@ def _block_means(channel: Channel, q: int, chunk: int, stats: _Stats | None):
         if m == 0:
             continue
         y = x[:m].reshape(-1, q).mean(axis=1) if q > 1 else x
-        bq = bad[:m].reshape(-1, q).any(axis=1) if q > 1 else bad
+        if q == 1:
+            bq = bad
+        else:  # (a clean chunk, the usual one, needs no search for its bad blocks)
+            bq = bad[:m].reshape(-1, q).any(axis=1) if bad.any() else np.zeros(m // q, dtype=bool)
         yield y, bq
 
 
@@ -358,12 +362,21 @@ def _band_gain(f: np.ndarray, f_lo: float, f_hi: float) -> np.ndarray:
     return f**2 / np.sqrt(f**4 + f_lo**4) / np.sqrt(1.0 + (f / f_hi) ** 12)
 
 
+@lru_cache(maxsize=8)
+def _band_gain_of_rfft(n: int, fs: float, f_lo: float, f_hi: float) -> np.ndarray:
+    """``_band_gain`` at the bins of an rfft of length n: the same for every block of a channel,
+    made once (read-only)."""
+    gain = _band_gain(np.fft.rfftfreq(n, 1.0 / fs), f_lo, f_hi)
+    gain.flags.writeable = False
+    return gain
+
+
 def _analytic_band(x: np.ndarray, keep_from: int, keep: int, fs: float, f_lo: float, f_hi: float,
                    D: int) -> np.ndarray:
     """The band-passed analytic signal of ``x`` at every D-th sample, for x[keep_from:keep_from + keep]."""
     x = x - np.median(x)  # what is left of the rest offset is a small step at the padded ends
     n = D * fast_length(-(-2 * x.size // D))
-    X = np.fft.rfft(x, n) * _band_gain(np.fft.rfftfreq(n, 1.0 / fs), f_lo, f_hi)
+    X = np.fft.rfft(x, n) * _band_gain_of_rfft(n, fs, f_lo, f_hi)
     Z = np.zeros(n, dtype=complex)
     half = n // 2
     Z[1:half] = 2 * X[1:half]

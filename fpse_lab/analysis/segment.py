@@ -228,7 +228,7 @@ def _block_means(channel: Channel, q: int, chunk: int, stats: _Stats | None):
         m = x.size // q * q
         if m == 0:
             continue
-        y = x[:m].reshape(-1, q).mean(axis=1) if q > 1 else x
+        y = block_means(x, q) if q > 1 else x
         if q == 1:
             bq = bad
         else:  # (a clean chunk, the usual one, needs no search for its bad blocks)
@@ -279,9 +279,9 @@ def channel_envelope(channel: Channel, *, band_hz: tuple[float, float] = (0.3, 1
         a2 = z.real**2 + z.imag**2
         dphi = np.angle(z[1:] * np.conj(z[:-1])) * (fs_d / D) / (2 * np.pi)
         dphi = np.append(dphi, dphi[-1:]) if dphi.size else np.zeros(1)
-        amp.append(np.sqrt(a2)[:m].reshape(-1, r).mean(axis=1))
-        ws = a2[:m].reshape(-1, r).sum(axis=1)
-        freq.append((a2[:m] * dphi[:m]).reshape(-1, r).sum(axis=1) / np.where(ws > 0, ws, 1.0))
+        amp.append(block_means(np.sqrt(a2[:m]), r))
+        ws = block_sums(a2[:m], r)
+        freq.append(block_sums(a2[:m] * dphi[:m], r) / np.where(ws > 0, ws, 1.0))
         b = np.concatenate([b[: m * D], np.zeros(max(0, m * D - b.size), dtype=bool)])
         valid.append(~b.reshape(-1, unit).any(axis=1))
     if not amp:
@@ -614,8 +614,21 @@ def _log_slope(t: np.ndarray, a: np.ndarray) -> tuple[float, float]:
 def block_means(x: np.ndarray, q: int) -> np.ndarray:
     """Means of consecutive blocks of ``q`` samples (a partial last block is dropped); block j
     belongs to the time of sample j q + (q - 1) / 2."""
+    return block_sums(x, q) / q
+
+
+def block_sums(x: np.ndarray, q: int) -> np.ndarray:
+    """Sums of consecutive blocks of ``q`` samples (a partial last block is dropped)."""
     n = x.size // q * q
-    return x[:n].reshape(-1, q).mean(axis=1)
+    blocks = x[:n].reshape(-1, q)
+    if q >= 8:  # numpy's (pairwise) sum along the axis
+        return blocks.sum(axis=1)
+    # a short block: added up column by column, in numpy's order, at a fraction of the time of
+    # numpy's sum along a short axis
+    out = blocks[:, 0].astype(float)  # a copy
+    for j in range(1, q):
+        out += blocks[:, j]
+    return out
 
 
 def block_gain(s: complex, q: int, dt: float) -> complex:

@@ -264,8 +264,11 @@ class StructuredFit:
         return self.whitened_rss / max(self.n_samples - self.structure.n_params, 1)
 
     def mode(self, i: int) -> ModeEstimate:
-        j = self.structure.n_linear + 2 * i
-        return ModeEstimate.from_sigma_omega(self.theta[2 * i], self.theta[2 * i + 1], self.cov[j:j + 2, j:j + 2])
+        memo = self.__dict__.setdefault("_modes", {})  # a fit is frozen: each mode is made once
+        if i not in memo:
+            j = self.structure.n_linear + 2 * i
+            memo[i] = ModeEstimate.from_sigma_omega(self.theta[2 * i], self.theta[2 * i + 1], self.cov[j:j + 2, j:j + 2])
+        return memo[i]
 
     def amplitude(self, i: int) -> tuple[float, float, float]:
         """Amplitude, its stderr and phase (rad) at t = 0 of mode i (i = n_modes: the limit cycle)."""

@@ -836,19 +836,31 @@ class _GaussNewton:
     def wald(self, idx) -> float:
         idx = np.atleast_1d(idx)
         v = self.params[idx]
-        C = self.cov[np.ix_(idx, idx)]
-        try:
-            return float(v @ np.linalg.solve(C, v))
-        except np.linalg.LinAlgError:
-            return 0.0
+        return _inverse_form(self.cov[np.ix_(idx, idx)], v)
 
     def score(self, Cw: np.ndarray) -> float:
         Cp = Cw - self.q @ (self.q.T @ Cw)
         g = Cp.T @ self.e
-        try:
-            return float(g @ np.linalg.solve(Cp.T @ Cp, g)) / self.s2
-        except np.linalg.LinAlgError:
+        return _inverse_form(Cp.T @ Cp, g) / self.s2
+
+
+def _inverse_form(C: np.ndarray, v: np.ndarray) -> float:
+    """v^T C^-1 v, 0 where C is singular. The tests have one or two degrees of freedom: their
+    1 x 1 and 2 x 2 inverses written out (numpy's solve takes longer to call than to compute them)."""
+    if v.size == 1:
+        c, x = float(C[0, 0]), float(v[0])
+        return x * (x / c) if c != 0 else 0.0
+    if v.size == 2:
+        (a, b), (c, d) = C.tolist()
+        det = a * d - b * c
+        if det == 0:
             return 0.0
+        x, y = v.tolist()
+        return (d * x * x - (b + c) * x * y + a * y * y) / det
+    try:
+        return float(v @ np.linalg.solve(C, v))
+    except np.linalg.LinAlgError:
+        return 0.0
 
 
 def _optional_components(fit: StructuredFit, region) -> list[tuple[str, list[int], int, int]]:

@@ -165,8 +165,8 @@ def _method_dict(a: DecayAnalysis, name: str, t0_s: float) -> dict:
             decrement=_f(ld.decrement), decrement_stderr=_f(ld.decrement_stderr),
             n_pairs_used=int(ld.used.sum()), n_extrema=int(ld.extrema_t_s.size),
             chi2_dof=_f(ld.chi2_dof), intercept=_f(ld.intercept),
-            pairs={"t_s": [_f(t0_s + v) for v in ld.pair_t_s], "height": [_f(v) for v in ld.pair_height],
-                   "used": [bool(u) for u in ld.used]},
+            pairs={"t_s": [_f(t0_s + v) for v in ld.pair_t_s.tolist()], "height": [_f(v) for v in ld.pair_height.tolist()],
+                   "used": ld.used.tolist()},
         )
     elif name == "hilbert":
         bb = a.backbone
@@ -601,9 +601,10 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
         k = dm.block
         t = (np.arange(lo, hi) - at - (k - 1) / 2) / fs  # the model's t = 0 is the centre of its first block
         resid = float(np.std(dm.fit.residual)) * math.sqrt(k)
-        model = unaveraged(dm.fit, k, 1 / fs)
-        pred_var = _prediction_var(dm.fit, t) * k
-        release = release_changepoint(filled, lo, hi, model.predict(t), resid, pred_var)
+        terms = dm.fit.terms(t)  # shared by the prediction and its variance (the raw fit's theta is the fit's)
+        pred_var = _prediction_var(dm.fit, terms) * k
+        predicted = terms.basis() @ unaveraged(dm.fit, k, 1 / fs).beta
+        release = release_changepoint(filled, lo, hi, predicted, resid, pred_var)
         if abs(release - at) <= max(1.0, RELEASE_TOLERANCE * period):
             break
         back = release in seen  # two models that point at each other: the latest one's verdict
@@ -641,11 +642,12 @@ def _after_the_hold(y: np.ndarray, lo: int, hi: int, period: float, noise: float
     return int(max(lo, lo + away[0] - period / 4))
 
 
-def _prediction_var(fit, t: np.ndarray) -> np.ndarray:
-    """Variance of the fit's prediction at times ``t`` from its parameters' covariance (first
-    order, the local curvature's: not one widened for a limit cycle at the decay's frequency):
-    what extrapolating it back from where it was fitted leaves uncertain."""
-    J = fit.terms(t).jacobian(fit.beta)
+def _prediction_var(fit, terms) -> np.ndarray:
+    """Variance of the fit's prediction at the times of ``terms`` (``fit.terms(t)``) from its
+    parameters' covariance (first order, the local curvature's: not one widened for a limit
+    cycle at the decay's frequency): what extrapolating it back from where it was fitted leaves
+    uncertain."""
+    J = terms.jacobian(fit.beta)
     return np.maximum(np.einsum("ij,ij->i", J @ fit.curvature_cov, J), 0.0)  # diag(J C J^T)
 
 

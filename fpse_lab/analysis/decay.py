@@ -164,7 +164,7 @@ class Terms:
         self._baseline = baseline
         k = st.n_modes
         with np.errstate(over="ignore", invalid="ignore"):  # trial steps may grow without bound
-            e = np.exp(np.outer(t, -self.theta[0:2 * k:2] + 1j * self.theta[1:2 * k:2]))
+            e = np.exp(t[:, None] * (-self.theta[0:2 * k:2] + 1j * self.theta[1:2 * k:2]))
         self.e = e  # exp((-sigma + i omega) t): the basis is its real and imaginary part
         self.ec, self.es = e.real, e.imag
         if st.sustained:
@@ -187,7 +187,7 @@ class Terms:
 
     def basis(self) -> np.ndarray:
         """Phi, N x n_linear: baseline, then (e cos, e sin) per mode, then (cos, sin) of the limit cycle."""
-        return np.hstack([self.baseline_basis(), self.oscillating_basis()])
+        return np.concatenate([self.baseline_basis(), self.oscillating_basis()], axis=1)
 
     def nonlinear_derivatives(self, beta: np.ndarray) -> np.ndarray:
         """d (Phi beta) / d theta, N x n_nonlinear."""
@@ -208,7 +208,7 @@ class Terms:
 
     def jacobian(self, beta: np.ndarray) -> np.ndarray:
         """Full Jacobian [d/d beta, d/d theta]."""
-        return np.hstack([self.basis(), self.nonlinear_derivatives(beta)])
+        return np.concatenate([self.basis(), self.nonlinear_derivatives(beta)], axis=1)
 
 
 def legendre_basis(t: np.ndarray, order: int, t_range: tuple[float, float]) -> np.ndarray:
@@ -343,7 +343,7 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
         nonlocal nfev
         nfev += 1
         terms = Terms(t, theta, st, t_range, base)
-        Pw = np.hstack([base_w, whiten(terms.oscillating_basis(), noise)])
+        Pw = np.concatenate([base_w, whiten(terms.oscillating_basis(), noise)], axis=1)
         if not np.all(np.isfinite(Pw)):
             return None
         q, r = np.linalg.qr(Pw)
@@ -422,7 +422,7 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
     if not np.all(np.isfinite(beta)):
         raise NotIdentifiable("least squares gave no finite amplitudes")
     D = terms.nonlinear_derivatives(beta)
-    Jw = np.hstack([q @ r, whiten(D, noise)])
+    Jw = np.concatenate([q @ r, whiten(D, noise)], axis=1)
     dof = n - st.n_params
     bread = inverse_normal(Jw)
     p_white = ljung_box(autocovariance(ew, 20), ew.size, st.n_params)
@@ -442,7 +442,7 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
     if noise.innovation_std > 0 and math.isfinite(s_e):
         noise = dataclasses.replace(noise, std=noise.std * s_e / noise.innovation_std, innovation_std=s_e)
     return StructuredFit(st, beta, theta, cov, noise, residual, rss, int(n), int(nfev), kind, p_white,
-                         t_range, ew, Jw, np.hstack([basis, D]))
+                         t_range, ew, Jw, np.concatenate([basis, D], axis=1))
 
 
 def _triangular_solve(r: np.ndarray, b: np.ndarray) -> np.ndarray:

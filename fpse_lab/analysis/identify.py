@@ -43,7 +43,7 @@ from fpse_lab.analysis.dsp import chi2_sf
 from fpse_lab.analysis.decay import fit_damped_sinusoids
 from fpse_lab.analysis.methods import (
     METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, decay_model,
-    limit_cycle_significant, refit_model, unaveraged, with_secondary,
+    limit_cycle_significant, refit_model, unaveraged_beta, with_secondary,
 )
 from fpse_lab.analysis.modal import NotIdentifiable
 from fpse_lab.analysis.modal import finite_or_none as _f
@@ -603,7 +603,7 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
         resid = float(np.std(dm.fit.residual)) * math.sqrt(k)
         terms = dm.fit.terms(t)  # shared by the prediction and its variance (the raw fit's theta is the fit's)
         pred_var = _prediction_var(dm.fit, terms) * k
-        predicted = terms.basis() @ unaveraged(dm.fit, k, 1 / fs).beta
+        predicted = terms.basis() @ unaveraged_beta(dm.fit, k, 1 / fs)
         release = release_changepoint(filled, lo, hi, predicted, resid, pred_var)
         if abs(release - at) <= max(1.0, RELEASE_TOLERANCE * period):
             break

@@ -335,6 +335,11 @@ def _analysis(dm: DecayModel, max_modes: int, secondary: bool) -> DecayAnalysis:
 def unaveraged(fit, k: int, dt: float):
     """``fit`` (of means of k samples dt apart) as the model of the samples themselves: each
     exponential exp(s t) has its block-mean gain mean_j exp(s (j - (k-1)/2) dt) divided out."""
+    return replace(fit, beta=unaveraged_beta(fit, k, dt))
+
+
+def unaveraged_beta(fit, k: int, dt: float) -> np.ndarray:
+    """The linear coefficients of ``unaveraged(fit, k, dt)``."""
     st = fit.structure
     beta = fit.beta.copy()
     nb = st.baseline_order + 1
@@ -345,7 +350,7 @@ def unaveraged(fit, k: int, dt: float):
         g = block_gain(s, k, dt)
         c = complex(beta[nb + 2 * i], -beta[nb + 2 * i + 1]) / g
         beta[nb + 2 * i], beta[nb + 2 * i + 1] = c.real, -c.imag
-    return replace(fit, beta=beta)
+    return beta
 
 
 def averaging_block(sample_rate_hz: float, frequency_hz: float) -> int:
@@ -788,7 +793,7 @@ def _noise_model(fit: StructuredFit, J: np.ndarray, cands: list[_Candidate]) -> 
     """AR model of the fit's residual with the model's Jacobian ``J`` and the candidates'
     columns projected out (what a better fit of the model, a limit cycle, a drift or a mode the
     model does not hold yet would take is not coloured noise)."""
-    C = np.hstack([J] + [c.columns for c in cands])
+    C = np.concatenate([J] + [c.columns for c in cands], axis=1)
     q = np.linalg.qr(C)[0]
     r = fit.residual
     r = r - q @ (q.T @ r)

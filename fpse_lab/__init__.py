@@ -8,13 +8,11 @@ the command line does not pay for what it does not run.
 from __future__ import annotations
 
 from importlib import import_module
-from importlib.metadata import PackageNotFoundError, version as _version
 from typing import TYPE_CHECKING, Any
 
-try:
-    __version__ = _version("fpse-lab")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0.0.0+unknown"
+# The package's version (pyproject.toml reads it from here): written out, since reading the
+# installed package's metadata (importlib.metadata, email) costs every command ~15 ms of start-up.
+__version__ = "0.1.0"
 
 #: public name -> module that defines it (filled in as the application layer grows)
 _PUBLIC: dict[str, str] = {

@@ -54,6 +54,7 @@ include its bias.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 
@@ -142,7 +143,7 @@ class DecayAnalysis:
     secondary: bool = True  # whether the methods other than least squares ran
     max_modes: int = 3
 
-    @property
+    @functools.cached_property  # made once: the JSON asks for it many times
     def raw_fit(self) -> StructuredFit | None:
         """``fit`` as the model of the raw samples (amplitudes without the block-mean gain)."""
         if self.fit is None:
@@ -335,6 +336,11 @@ def _analysis(dm: DecayModel, max_modes: int, secondary: bool) -> DecayAnalysis:
 def unaveraged(fit, k: int, dt: float):
     """``fit`` (of means of k samples dt apart) as the model of the samples themselves: each
     exponential exp(s t) has its block-mean gain mean_j exp(s (j - (k-1)/2) dt) divided out."""
+    return replace(fit, beta=unaveraged_beta(fit, k, dt))
+
+
+def unaveraged_beta(fit, k: int, dt: float) -> np.ndarray:
+    """The linear coefficients of ``unaveraged(fit, k, dt)``."""
     st = fit.structure
     beta = fit.beta.copy()
     nb = st.baseline_order + 1
@@ -345,7 +351,7 @@ def unaveraged(fit, k: int, dt: float):
         g = block_gain(s, k, dt)
         c = complex(beta[nb + 2 * i], -beta[nb + 2 * i + 1]) / g
         beta[nb + 2 * i], beta[nb + 2 * i + 1] = c.real, -c.imag
-    return replace(fit, beta=beta)
+    return beta
 
 
 def averaging_block(sample_rate_hz: float, frequency_hz: float) -> int:
@@ -403,8 +409,9 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
                else None) or _try(t, y, start.theta, start.structure, nm0, duration, region)
         i = primary_mode(start, start.t_range[1] - start.t_range[0])
         start = (float(start.theta[2 * i]), float(start.theta[2 * i + 1]))
-    starts = [start] if start is not None else []
-    starts.append((_energy_decay_rate(y, fs, omega0), omega0))
+    # the main mode's start from the energy's decay: computed only where a fit starts from it
+    energy_start = functools.cache(lambda: (_energy_decay_rate(y, fs, omega0), omega0))
+    starts = ([start] if start is not None else []) + ([energy_start()] if fit is None else [])
     # a decay that settles into a limit cycle: one mode alone would take the cycle (it holds
     # more of the record's energy), so the first model holds both when the record's second
     # half oscillates in the peak region (the tests drop the cycle again if it is not there)
@@ -428,7 +435,7 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
         raise NotIdentifiable("least squares: no start converged to an oscillating mode")
     stray = _stray_cycle(t, y, fit, duration, region)
     if stray is not fit:
-        fit = stray or _try(t, y, list(starts[-1]), first, None, duration, region)
+        fit = stray or _try(t, y, list(energy_start()), first, None, duration, region)
         if fit is None:
             raise NotIdentifiable("least squares: no start converged to an oscillating mode")
     fitted = [_described(fit)]
@@ -442,7 +449,7 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
         searched["limit cycle"] = max(1.0, (band[1] - band[0]) * duration)
         cands = [c for c in _candidates(t, fit, fs, region, max_modes, limit_cycle, noise)
                  if dropped.get(c.name) != fit.noise.describe()]
-        J = fit.terms(t).jacobian(fit.beta)
+        J = fit.jacobian
         nm = _noise_model(fit, J, cands)
         step = _GaussNewton(fit, J, nm)
         tests = []
@@ -488,7 +495,7 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
                                        chi2_isf(TEST_ALPHA, 1), False, rnd))
             w_cycle = float(theta[2 * i + 1])
             theta = theta.copy()
-            theta[2 * i:2 * i + 2] = starts[-1]
+            theta[2 * i:2 * i + 2] = energy_start()
             st, theta = replace(st, sustained=True), np.append(theta, w_cycle)
             drop, passed = None, {}
             failed.add("steady")  # once
@@ -532,7 +539,7 @@ def _select_model(t, y, fs, peak: Peak, region, noise: float, max_modes: int, li
             # a frequency between): the cycle also added to the first start of the main mode
             i = primary_mode(fit, duration, region)
             alt = theta.copy()
-            alt[2 * i:2 * i + 2] = starts[-1]
+            alt[2 * i:2 * i + 2] = energy_start()
             other = _try(t, y, alt, st, nm, duration, region)
             if other is not None and (new is None or other.whitened_rss < new.whitened_rss):
                 new = other
@@ -796,7 +803,7 @@ def _noise_model(fit: StructuredFit, J: np.ndarray, cands: list[_Candidate]) -> 
     """AR model of the fit's residual with the model's Jacobian ``J`` and the candidates'
     columns projected out (what a better fit of the model, a limit cycle, a drift or a mode the
     model does not hold yet would take is not coloured noise)."""
-    C = np.hstack([J] + [c.columns for c in cands])
+    C = np.concatenate([J] + [c.columns for c in cands], axis=1)
     q = np.linalg.qr(C)[0]
     r = fit.residual
     r = r - q @ (q.T @ r)
@@ -844,19 +851,31 @@ class _GaussNewton:
     def wald(self, idx) -> float:
         idx = np.atleast_1d(idx)
         v = self.params[idx]
-        C = self.cov[np.ix_(idx, idx)]
-        try:
-            return float(v @ np.linalg.solve(C, v))
-        except np.linalg.LinAlgError:
-            return 0.0
+        return _inverse_form(self.cov[np.ix_(idx, idx)], v)
 
     def score(self, Cw: np.ndarray) -> float:
         Cp = Cw - self.q @ (self.q.T @ Cw)
         g = Cp.T @ self.e
-        try:
-            return float(g @ np.linalg.solve(Cp.T @ Cp, g)) / self.s2
-        except np.linalg.LinAlgError:
+        return _inverse_form(Cp.T @ Cp, g) / self.s2
+
+
+def _inverse_form(C: np.ndarray, v: np.ndarray) -> float:
+    """v^T C^-1 v, 0 where C is singular. The tests have one or two degrees of freedom: their
+    1 x 1 and 2 x 2 inverses written out (numpy's solve takes longer to call than to compute them)."""
+    if v.size == 1:
+        c, x = float(C[0, 0]), float(v[0])
+        return x * (x / c) if c != 0 else 0.0
+    if v.size == 2:
+        (a, b), (c, d) = C.tolist()
+        det = a * d - b * c
+        if det == 0:
             return 0.0
+        x, y = v.tolist()
+        return (d * x * x - (b + c) * x * y + a * y * y) / det
+    try:
+        return float(v @ np.linalg.solve(C, v))
+    except np.linalg.LinAlgError:
+        return 0.0
 
 
 def _optional_components(fit: StructuredFit, region) -> list[tuple[str, list[int], int, int]]:

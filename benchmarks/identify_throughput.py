@@ -10,7 +10,8 @@ what the lab records: a probe rest offset (1.5 mm) with a slow thermal drift, wh
 Measured, in the same run:
 
 * ``fpse-lab identify RUN --json --no-store`` as a subprocess (wall time including start-up;
-  peak RSS: the CLI process's VmHWM);
+  peak RSS: the CLI process's VmHWM), after one warm-up call, its bytecode cached as an
+  installed package's is (``cli_env``);
 * the baseline: a minimal pipeline a competent user would write in the same process: read the
   channel, cut it at the known releases (the truth, which identify must find itself), and fit
   two damped modes plus offset to each decay with scipy's least_squares (block-averaged to 32
@@ -108,12 +109,21 @@ sys.exit(main())
 """
 
 
-def run_cli(path: Path) -> tuple[float, dict, float]:
+def cli_env(cache: Path) -> dict:
+    """The environment of the CLI runs: with its modules' bytecode cached (in ``cache``, not in
+    the source tree), as an installed package runs. This machine sets PYTHONDONTWRITEBYTECODE,
+    which would have every call compile fpse_lab again (about 55 ms of start-up)."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["PYTHONPYCACHEPREFIX"] = str(cache)
+    return env
+
+
+def run_cli(path: Path, env: dict | None = None) -> tuple[float, dict, float]:
     """Wall time, parsed JSON and peak RSS [MB] of ``fpse-lab identify PATH --json --no-store``
     (the CLI's main in a fresh interpreter, as the installed script runs it)."""
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-c", _CLI, "identify", str(path), "--json", "--no-store"],
-                          capture_output=True, text=True)
+                          capture_output=True, text=True, env=env)
     elapsed = time.perf_counter() - t0
     if proc.returncode != 0:
         raise SystemExit(f"fpse-lab identify failed ({proc.returncode}): {proc.stderr.strip()}")
@@ -190,11 +200,13 @@ def main():
         n = int(duration * args.rate)
         print(f"run: {n} samples ({duration:.0f} s at {args.rate:g} Hz), {releases.size} plucks, "
               f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
+        env = cli_env(Path(tmp) / "pycache")
+        run_cli(path, env)  # warm-up: compiles the bytecode, fills the page cache
         rows = {}
         for label, load in (("alone", 0), (f"{args.load} busy", args.load)):
             best_cli, best_min = math.inf, math.inf
             for _ in range(args.repeat):
-                t_cli, result, rss = with_load(load, run_cli, path)
+                t_cli, result, rss = with_load(load, run_cli, path, env)
                 t_min, fits = with_load(load, minimal_pipeline, path, releases)
                 best_cli, best_min = min(best_cli, t_cli), min(best_min, t_min)
             rows[label] = (best_cli, best_min, rss, result, fits)

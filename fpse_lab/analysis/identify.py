@@ -43,8 +43,8 @@ from fpse_lab.analysis.channel import Channel
 from fpse_lab.analysis.dsp import chi2_sf
 from fpse_lab.analysis.decay import fit_damped_sinusoids
 from fpse_lab.analysis.methods import (
-    KEEP_TESTS, METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, decay_model,
-    limit_cycle_significant, refit_model, unaveraged_beta, with_secondary,
+    METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, decay_model,
+    limit_cycle_significant, limit_cycle_test, refit_model, unaveraged_beta, with_secondary,
 )
 from fpse_lab.analysis.modal import NotIdentifiable
 from fpse_lab.analysis.modal import finite_or_none as _f
@@ -115,8 +115,8 @@ def decay_dict(a: DecayAnalysis, t0_s: float) -> dict:
 
 
 def _lc_p(a: DecayAnalysis) -> float:
-    tests = [t for t in a.tests if t.component == "limit cycle" and t.kind in KEEP_TESTS]
-    return tests[-1].p_value if tests else math.nan
+    test = limit_cycle_test(a)
+    return test.p_value if test is not None else math.nan
 
 
 def _baseline_dict(a: DecayAnalysis) -> dict:

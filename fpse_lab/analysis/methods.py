@@ -649,16 +649,22 @@ def _alpha(component: str) -> float:
     return LIMIT_CYCLE_MODEL_ALPHA if component == "limit cycle" else TEST_ALPHA
 
 
+def limit_cycle_test(a: "DecayAnalysis") -> "ComponentTest | None":
+    """The test that holds the limit cycle in ``a``'s model: the Wald test of the model that holds
+    it (or the likelihood ratio that kept it when the Wald test failed), else the score test that
+    just added it; None without a cycle."""
+    if a.fit is None or not a.fit.structure.sustained:
+        return None
+    tests = [t for t in a.tests if t.component == "limit cycle"]
+    tests = [t for t in tests if t.kind in KEEP_TESTS] or [t for t in tests if t.passed]
+    return tests[-1] if tests else None
+
+
 def limit_cycle_significant(a: "DecayAnalysis") -> bool:
     """Whether the limit cycle in ``a``'s model passes the regime's test (LIMIT_CYCLE_ALPHA, the
     look-elsewhere factor included): a weaker one stays in the model for the decay's errors."""
-    if a.fit is None or not a.fit.structure.sustained:
-        return False
-    tests = [t for t in a.tests if t.component == "limit cycle"]
-    # the Wald test of the model that holds it (or the likelihood ratio that kept it when the
-    # Wald test failed), else the score test that just added it
-    tests = [t for t in tests if t.kind in KEEP_TESTS] or [t for t in tests if t.passed]
-    return bool(tests) and bool(tests[-1].p_value < LIMIT_CYCLE_ALPHA)
+    test = limit_cycle_test(a)
+    return test is not None and bool(test.p_value < LIMIT_CYCLE_ALPHA)
 
 
 def _preferred(passed: dict) -> "_Candidate | None":

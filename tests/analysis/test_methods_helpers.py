@@ -1,5 +1,6 @@
 """The helpers of analysis/methods.py and decay.py that choose what a decay reports."""
 
+import numpy as np
 import pytest
 
 
@@ -69,3 +70,22 @@ def test_a_heavily_damped_release_is_not_taken_back_into_the_hold():
     row = bench.run_fpse(rec, with_event=False)
     assert abs(row["discarded"]) <= 8, row
     assert abs(row["zeta"] - 0.5) < 5 * row["zeta_se"] and abs(row["fn"] - 5.6) < 5 * row["fn_se"], row
+
+
+def test_a_weak_cycle_that_just_entered_the_model_is_reported_with_the_p_value_that_let_it_in():
+    """A pure decay (the grid's zeta 0.005, 1.59 Hz, 40 dB, drift cell, trial 74) where a cycle
+    passed its score test at p = 0.008 (it enters the model at 1e-2) but is too weak to call a
+    limit cycle: the warning said "p = nan" (it looked only at Wald and likelihood-ratio tests)."""
+    from accuracy_bench import load
+
+    bench = load()
+    cell = dict(zeta=0.005, fn=1.59, snr=40, noise="white", drift=0.05, lc=0.0)
+    rng = np.random.default_rng(bench.cell_seed(cell))
+    for _ in range(75):
+        rec = bench.make_record(cell, rng)
+    ch = bench.ArrayChannel("x", "mm", bench.FS, rec["x"])
+    d = bench.identify_record({"x": ch}, [])["channels"]["x"]["decay"]
+    assert d["limit_cycle"] is not None and d["limit_cycle"]["significant"] is False
+    score = [t for t in d["tests"] if t["component"] == "limit cycle" and t["test"] == "score"][-1]
+    warning = next(w for w in d["warnings"] if "too weak to call a limit cycle" in w)
+    assert f"(p = {score['p_value']:.2g})" in warning, warning

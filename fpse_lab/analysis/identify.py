@@ -56,7 +56,8 @@ from fpse_lab.analysis.threads import small_blas
 
 LENGTH_UNITS = {"m", "mm", "um", "µm", "μm", "in", "mil"}
 MAX_WINDOW_PERIODS = 50  # of a limit cycle or growth, read for its amplitude and frequency
-ENVELOPE_BAND_HZ = (0.3, 150.0)  # frequencies the segmentation looks for
+ENVELOPE_BAND_HZ = (0.3, 150.0)
+LOUD = 5.0  # a decay's loud part: above this many robust noise std  # frequencies the segmentation looks for
 MIN_SAMPLES = 16
 MAX_DECAY_TIME_CONSTANTS = 10  # of the envelope: how long a decay record is read at most ...
 MAX_DECAY_PERIODS = 60  # ... or this many periods, whichever is longer
@@ -480,9 +481,7 @@ def _read_segment(ch: Channel, start: int, stop: int, f_hint_hz: float, skip: in
     # decay's envelope is mostly its hold's step, and its frequency low)
     k = max(1, int(fs / q // (8 * max(25.0, 4 * f_hint_hz))))
     if clean.size >= 16 * k:
-        x = block_means(clean, k)
-        u = np.arange(x.size) - (x.size - 1) / 2
-        x = x - x.mean() - u * (float(u @ x) / float(u @ u))  # less its line: a drift is no peak
+        x = _loud_part(_detrended(block_means(clean, k)), 16)
         try:
             peak = spectral_peak(x, fs / q / k, 1.0, min_hz=max(ENVELOPE_BAND_HZ[0], fs / q / x.size / k * 2),
                                  stderr=False)
@@ -490,6 +489,24 @@ def _read_segment(ch: Channel, start: int, stop: int, f_hint_hz: float, skip: in
         except NotIdentifiable:
             pass
     return y, q, f
+
+
+def _detrended(x: np.ndarray) -> np.ndarray:
+    """x less its least-squares line (a drift is no spectral peak)."""
+    u = np.arange(x.size) - (x.size - 1) / 2
+    return x - x.mean() - u * (float(u @ x) / float(u @ u))
+
+
+def _loud_part(x: np.ndarray, shortest: int) -> np.ndarray:
+    """x up to its last sample more than LOUD x the robust std of its last quarter (noise, or a
+    sustained oscillation), at least ``shortest`` samples: a heavily damped decay is above the
+    noise for a period or two of a record of seconds, and over the whole record its broad
+    spectral peak is barely above the noise's."""
+    tail = x[-max(1, x.size // 4):]
+    scale = 1.4826 * float(np.median(np.abs(tail - np.median(tail))))
+    loud = np.flatnonzero(np.abs(x) > LOUD * scale)
+    end = int(loud[-1]) + 1 if loud.size else x.size
+    return x[:max(end, shortest)]
 
 
 def _pluck_near(events: list, ch: Channel, lo: int, hi: int) -> int | None:

@@ -203,3 +203,17 @@ def test_coloured_noise_alone_has_no_segments(rng):
     phi = ar1_with_corner(1.0, 50.0, FS).coefficients[0]
     _, segs = find_segments(ArrayChannel("x_p", "mm", FS, lfilter([1.0], [1.0, -phi], e)))
     assert segs == ()
+
+
+def test_heavy_decay_frequency_from_its_loud_part():
+    """zeta 0.5 at 24 Hz is above the noise for about two periods of a 2 s record: the
+    frequency that sets the release search (periods, margins) comes from those periods, not
+    from a spectral peak of the whole record (broad, barely above the noise's), nor from the
+    envelope's hint (the hold's step outweighs the decay there: 4 Hz)."""
+    from fpse_lab.analysis.identify import _read_segment
+
+    fd = 24.0 * math.sqrt(1 - 0.5**2)
+    for k, phase in enumerate(np.linspace(-3, 3, 8)):
+        x, _ = _pluck(np.random.default_rng(k), 0.5, 24.0, 40, duration=2.0, phase=phase)
+        _, _, f = _read_segment(ArrayChannel("x", "mm", FS, x), 0, x.size, 4.0, skip=320)  # 20 ms after it
+        assert abs(f / fd - 1) < 0.25, (phase, f)

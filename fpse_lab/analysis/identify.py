@@ -556,8 +556,8 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
         if release >= hi - 1:  # the decay starts after the window: the event marks the grab
             release = model = None
     if release is None:
-        lo, hi = int(max(0, safe - 1.25 * period)), safe
-        release, model = _release(y, filled, good, lo, hi, period, f, fs / q, noise, max_modes, previous)
+        release, model = _release_before(y, filled, good, safe, int(first_swing + margin), period, f, fs / q, noise,
+                                         max_modes, previous)
         how = "change point of the signal" + (f" (the pluck event at {ch.t0_s + event / fs:.4g} s does not mark "
                                               f"the release: a grab?)" if event is not None else "")
     raw_release = start + release * q
@@ -575,6 +575,24 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
     if not parts:
         raise TooShort(f"less than one clean period ({1 / f:.3g} s) of decay")
     return parts
+
+
+def _release_before(y, filled, good, safe: int, earlier: int, period: float, f_hz: float, fs: float, noise: float,
+                    max_modes: int, previous=None):
+    """The release in the 1.25 periods before ``safe`` (``_release``), or, if the model from there
+    explains nothing before it (the release at the window's end), in those before ``earlier`` if
+    that brackets it: the envelope's peak lags a decay that is over in a period or two, and from
+    a safe start after it such a decay may have faded into a limit cycle of its frequency."""
+    def before(hi):
+        return _release(y, filled, good, int(max(0, hi - 1.25 * period)), hi, period, f_hz, fs, noise, max_modes,
+                        previous)
+
+    found = before(safe)
+    if found[0] >= safe - 1 and earlier < safe:
+        retry = before(earlier)
+        if retry[0] < earlier - 1:
+            return retry
+    return found
 
 
 def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: int, period: float, f_hz: float,

@@ -217,3 +217,15 @@ def test_heavy_decay_frequency_from_its_loud_part():
         x, _ = _pluck(np.random.default_rng(k), 0.5, 24.0, 40, duration=2.0, phase=phase)
         _, _, f = _read_segment(ArrayChannel("x", "mm", FS, x), 0, x.size, 4.0, skip=320)  # 20 ms after it
         assert abs(f / fd - 1) < 0.25, (phase, f)
+
+
+def test_heavy_decay_into_a_limit_cycle_released_before_it_fades():
+    """zeta 0.5 at 24 Hz into a 10 % limit cycle, no event: the envelope's peak lags the release
+    by a third of a period, and the decay selected from a safe start after it is mostly the
+    cycle (a light mode that explains nothing before it); the end of the first swing brackets
+    the release (without it: released 25-35 ms late, zeta 0.0 for 0.5)."""
+    for seed in (3, 11):
+        x, _ = _pluck(np.random.default_rng(seed), 0.5, 24.0, 40, duration=2.0, lc=0.1)
+        d = _decay(x)["decay"]
+        assert abs(d["release"]["time_s"] - 0.3) <= 0.004
+        assert abs(d["zeta"] - 0.5) < 4 * d["zeta_stderr"]

@@ -378,8 +378,12 @@ def peak_region(y: np.ndarray, fs: float, peak: Peak) -> tuple[float, float]:
     return float(max(0.0, f[lo] - 2 * df)), float(f[hi] + 2 * df)
 
 
-def _in_region(m: ModeEstimate, region) -> bool:
-    return region[0] <= m.fd_hz <= region[1]
+def _in_region(m: ModeEstimate, region, widened: bool = False) -> bool:
+    """Whether the mode's damped frequency lies in the spectral peak ``region``, ``widened`` by
+    the mode's own half-power bandwidth: a heavily damped decay's peak is broad and its maximum
+    low, and beside a limit cycle the region is the cycle's narrow line."""
+    width = abs(m.sigma_per_s) / math.pi if widened else 0.0
+    return region[0] - width <= m.fd_hz <= region[1] + width
 
 
 # --------------------------------------------------------------------------- model selection
@@ -943,7 +947,8 @@ def _main_index(modes, amplitudes, sigmas, duration: float, region, by: str) -> 
     any is, the largest amplitude (``by="amplitude"``) or energy over ``duration``; 0 if none
     oscillates."""
     ok = [_oscillates(m, duration) for m in modes]
-    inside = [o and (region is None or _in_region(m, region)) for m, o in zip(modes, ok)]
+    # the reported mode (by energy) as ``_choose`` judges it: in the region widened by its bandwidth
+    inside = [o and (region is None or _in_region(m, region, widened=by == "energy")) for m, o in zip(modes, ok)]
     pool = inside if any(inside) else ok
     if by == "energy":
         score = [_energy(a, s, duration) if p else -1.0 for a, s, p in zip(amplitudes, sigmas, pool)]
@@ -1052,8 +1057,7 @@ def _choose(a: DecayAnalysis) -> tuple[str, str, ModeEstimate, list[str]]:
         if not (math.isfinite(m.zeta_stderr) and 0 < m.zeta < 0.9):
             why_not.append(f"{name} gave no damping ratio (zeta {m.zeta:.3g})")
             continue
-        width = abs(m.sigma_per_s) / math.pi  # the mode's own half-power bandwidth: a heavily damped
-        if not lo - width <= m.fd_hz <= hi + width:  # decay's peak is broad and its maximum low
+        if not _in_region(m, (lo, hi), widened=True):
             why_not.append(f"{name}'s f_d {m.fd_hz:.4g} Hz lies outside the spectral peak ({lo:.4g}-{hi:.4g} Hz)")
             continue
         if m.fd_hz * duration < 1:

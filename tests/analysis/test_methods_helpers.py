@@ -30,6 +30,35 @@ def test_the_reported_mode_is_the_one_that_rings_not_the_largest_at_the_release(
     assert energy[0] > 5 * energy[1]
 
 
+def test_the_reported_mode_beside_a_limit_cycle_is_judged_by_its_own_bandwidth():
+    """zeta 0.5 at 24 Hz (f_d 20.8 Hz, amplitude 1) into a 10 % limit cycle at 24 Hz: the
+    spectral peak region is the cycle's narrow line [22.8, 25.4] Hz, and a remnant light mode
+    (0.13 % of the amplitude, zeta 0.009) lies in it. The decay's half-power band
+    [f_d - sigma / pi, f_d + sigma / pi] (sigma 75 /s: +- 24 Hz) reaches the region, as
+    ``_choose`` requires of a chosen method's mode, and its energy over the 2 s record is 10^4
+    times the remnant's: the decay is reported, not the remnant."""
+    import math
+    from types import SimpleNamespace
+
+    from fpse_lab.analysis.methods import reported_mode
+    from fpse_lab.analysis.modal import ModeEstimate
+
+    def mode(fd, zeta):
+        wn = 2 * math.pi * fd / math.sqrt(1 - zeta**2)
+        return ModeEstimate.from_sigma_omega(zeta * wn, 2 * math.pi * fd, [[1e-6, 0], [0, 1e-6]])
+
+    modes = [mode(23.33, 0.0088), mode(20.87, 0.4975)]
+    amplitudes = [1.3e-3, 1.0]
+    fit = SimpleNamespace(structure=SimpleNamespace(n_modes=2), mode=lambda i: modes[i],
+                          amplitude=lambda i: (amplitudes[i], 1e-6, 0.0))
+    region = (22.8, 25.4)
+    assert not region[0] <= modes[1].fd_hz <= region[1]
+    assert region[0] - modes[1].sigma_per_s / math.pi <= modes[1].fd_hz
+    energy = [a**2 * -math.expm1(-2 * m.sigma_per_s * 2.0) / (2 * m.sigma_per_s) for a, m in zip(amplitudes, modes)]
+    assert energy[1] > 1e3 * energy[0]
+    assert reported_mode(fit, 2.0, region) == 1
+
+
 def test_a_mode_above_the_nyquist_frequency_is_folded_to_its_alias():
     """At samples dt apart, a mode at omega and at 2 pi / dt - omega are the same signal; the fit
     reports the one inside [0, pi / dt] (started at the aliased frequency, it would otherwise

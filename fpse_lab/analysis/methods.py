@@ -911,8 +911,8 @@ def _oscillates(m: ModeEstimate, duration: float) -> bool:
 
 
 def primary_mode(fit: StructuredFit, duration: float, region=None, by: str = "amplitude") -> int:
-    """The main mode: of the oscillating damped modes (inside the spectral peak region, if
-    any is), the one with the largest amplitude at the release (``by="amplitude"``: what the
+    """The main mode: of the oscillating damped modes (inside the spectral peak region widened
+    by the mode's half-power bandwidth, if any is: ``_in_region``), the one with the largest amplitude at the release (``by="amplitude"``: what the
     model selection builds on) or the one that carries the most of the signal's energy over
     the record, A^2 (1 - e^(-2 sigma T)) / (2 sigma) (``by="energy"``: the mode that is
     reported, see ``reported_mode``). Other components may be anything that improves the fit
@@ -947,8 +947,8 @@ def _main_index(modes, amplitudes, sigmas, duration: float, region, by: str) -> 
     any is, the largest amplitude (``by="amplitude"``) or energy over ``duration``; 0 if none
     oscillates."""
     ok = [_oscillates(m, duration) for m in modes]
-    # the reported mode (by energy) as ``_choose`` judges it: in the region widened by its bandwidth
-    inside = [o and (region is None or _in_region(m, region, widened=by == "energy")) for m, o in zip(modes, ok)]
+    # as ``_choose`` judges a mode: in the region widened by its own bandwidth
+    inside = [o and (region is None or _in_region(m, region, widened=True)) for m, o in zip(modes, ok)]
     pool = inside if any(inside) else ok
     if by == "energy":
         score = [_energy(a, s, duration) if p else -1.0 for a, s, p in zip(amplitudes, sigmas, pool)]

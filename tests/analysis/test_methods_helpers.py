@@ -30,7 +30,7 @@ def test_the_reported_mode_is_the_one_that_rings_not_the_largest_at_the_release(
     assert energy[0] > 5 * energy[1]
 
 
-def test_the_reported_mode_beside_a_limit_cycle_is_judged_by_its_own_bandwidth():
+def test_the_main_mode_beside_a_limit_cycle_is_judged_by_its_own_bandwidth():
     """zeta 0.5 at 24 Hz (f_d 20.8 Hz, amplitude 1) into a 10 % limit cycle at 24 Hz: the
     spectral peak region is the cycle's narrow line [22.8, 25.4] Hz, and a remnant light mode
     (0.13 % of the amplitude, zeta 0.009) lies in it. The decay's half-power band
@@ -40,7 +40,7 @@ def test_the_reported_mode_beside_a_limit_cycle_is_judged_by_its_own_bandwidth()
     import math
     from types import SimpleNamespace
 
-    from fpse_lab.analysis.methods import reported_mode
+    from fpse_lab.analysis.methods import primary_mode, reported_mode
     from fpse_lab.analysis.modal import ModeEstimate
 
     def mode(fd, zeta):
@@ -57,6 +57,9 @@ def test_the_reported_mode_beside_a_limit_cycle_is_judged_by_its_own_bandwidth()
     energy = [a**2 * -math.expm1(-2 * m.sigma_per_s * 2.0) / (2 * m.sigma_per_s) for a, m in zip(amplitudes, modes)]
     assert energy[1] > 1e3 * energy[0]
     assert reported_mode(fit, 2.0, region) == 1
+    # and the main mode the selection builds on (the largest at the release) is the decay too:
+    # beside it the remnant, or the cycle fitted as an undamped mode, is a further mode
+    assert primary_mode(fit, 2.0, region) == 1
 
 
 def test_a_mode_above_the_nyquist_frequency_is_folded_to_its_alias():

@@ -498,12 +498,18 @@ def _detrended(x: np.ndarray) -> np.ndarray:
 
 
 def _loud_part(x: np.ndarray, shortest: int) -> np.ndarray:
-    """x up to its last sample more than LOUD x the robust std of its last quarter (noise, or a
-    sustained oscillation), at least ``shortest`` samples: a heavily damped decay is above the
-    noise for a period or two of a record of seconds, and over the whole record its broad
-    spectral peak is barely above the noise's."""
-    tail = x[-max(1, x.size // 4):]
-    scale = 1.4826 * float(np.median(np.abs(tail - np.median(tail))))
+    """x up to its last sample more than LOUD x the noise's robust std in its last quarter, at
+    least ``shortest`` samples: a heavily damped decay is above the noise for a period or two
+    of a record of seconds, and over the whole record its broad spectral peak is barely above
+    the noise's. The quarter's strongest sinusoid (at its periodogram peak) is no noise: a
+    limit cycle that follows the decay keeps the whole record loud."""
+    tail = x[-max(4, x.size // 4):]
+    pad = 8 * tail.size  # the peak to an eighth of a bin: the sinusoid is removed, not leaked
+    k = int(np.argmax(np.abs(np.fft.rfft(tail - tail.mean(), pad))[1:])) + 1
+    u = 2 * math.pi * k * np.arange(tail.size) / pad
+    C = np.column_stack([np.ones(tail.size), np.cos(u), np.sin(u)])
+    rest = tail - C @ np.linalg.lstsq(C, tail, rcond=None)[0]
+    scale = 1.4826 * float(np.median(np.abs(rest - np.median(rest))))
     loud = np.flatnonzero(np.abs(x) > LOUD * scale)
     end = int(loud[-1]) + 1 if loud.size else x.size
     return x[:max(end, shortest)]

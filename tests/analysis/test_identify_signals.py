@@ -229,3 +229,16 @@ def test_heavy_decay_into_a_limit_cycle_released_before_it_fades():
         d = _decay(x)["decay"]
         assert abs(d["release"]["time_s"] - 0.3) <= 0.004
         assert abs(d["zeta"] - 0.5) < 4 * d["zeta_stderr"]
+
+
+def test_heavy_decay_into_a_limit_cycle_frequency_from_the_whole_record():
+    """zeta 0.5 at 5.6 Hz into a 10 % limit cycle at 5.6 Hz: the cycle keeps the whole record
+    loud (it is no noise), so the frequency comes from all of it, the cycle's line, not from the
+    first tenth of a second (before: the envelope's 1.6 Hz, the release search periods 3.5 x too
+    long and the release a period late)."""
+    from fpse_lab.analysis.identify import _read_segment
+
+    for k, phase in enumerate(np.linspace(-3, 3, 4)):
+        x, _ = _pluck(np.random.default_rng(k), 0.5, 5.6, 40, duration=2.0, phase=phase, lc=0.1)
+        _, _, f = _read_segment(ArrayChannel("x", "mm", FS, x), 0, x.size, 1.59, skip=320)
+        assert abs(f / 5.6 - 1) < 0.05, (phase, f)

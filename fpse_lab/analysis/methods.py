@@ -1049,6 +1049,11 @@ def _choose(a: DecayAnalysis) -> tuple[str, str, ModeEstimate, list[str]]:
     why_not, warns = [], []
     lo, hi = a.peak_region_hz
     duration = a.n_samples / a.sample_rate_hz
+    if a.fit is not None and (below := _below_noise(a, duration)):
+        raise NotIdentifiable(below)  # the best-fitting mode is noise: no method has a decay to measure
+    if a.fit is None and a.pencil is None:  # nor is there one where the biased methods would look
+        raise NotIdentifiable("no mode above the noise: least squares " + a.errors.get("least_squares", "failed")
+                              + "; matrix_pencil " + a.errors.get("matrix_pencil", "failed"))
     for name in ("least_squares", "matrix_pencil", "hilbert", "log_decrement", "half_power"):
         m = a.mode(name)
         if m is None:
@@ -1091,6 +1096,25 @@ def _choose(a: DecayAnalysis) -> tuple[str, str, ModeEstimate, list[str]]:
                 chosen = widened
         return name, what, chosen, warns
     raise NotIdentifiable("no method gave a damping ratio: " + "; ".join(why_not))
+
+
+def _below_noise(a: DecayAnalysis, duration: float) -> str:
+    """Why least squares' mode is not a decay above the noise ("" if it is): the Wald statistic
+    of its amplitude (its two linear coefficients) below the threshold of a mode searched for
+    over the peak region (TEST_ALPHA over the independent frequencies there, at least one)."""
+    fit, i = a.fit, a.primary
+    j = fit.structure.baseline_order + 1 + 2 * i
+    b, C = fit.beta[j:j + 2], fit.curvature_cov[j:j + 2, j:j + 2]  # not widened: whether, not how well
+    try:
+        stat = float(b @ np.linalg.solve(C, b))
+    except np.linalg.LinAlgError:
+        return ""
+    searched = max(1.0, duration * (a.peak_region_hz[1] - a.peak_region_hz[0]))
+    threshold = chi2_isf(TEST_ALPHA / searched, 2)
+    if stat >= threshold:
+        return ""
+    return (f"no decay above the noise: least squares' best mode has an amplitude Wald statistic of "
+            f"{stat:.3g} (threshold {threshold:.3g})")
 
 
 def _cross_check(m: ModeEstimate, o: ModeEstimate, name: str, other: str) -> tuple[ModeEstimate, str]:

@@ -101,3 +101,30 @@ def test_a_heavily_damped_release_is_not_taken_back_into_the_hold():
     row = bench.run_fpse(rec, with_event=False)
     assert abs(row["discarded"]) <= 8, row
     assert abs(row["zeta"] - 0.5) < 5 * row["zeta_se"] and abs(row["fn"] - 5.6) < 5 * row["fn_se"], row
+
+
+def test_noise_alone_is_no_decay_and_a_heavy_decay_at_20_db_is():
+    """White noise is fitted with some mode (least squares' best over the record) and some
+    half-power width; neither is a decay. Least squares' mode must have an amplitude above the
+    noise (its Wald statistic against the threshold of a search over the peak region), and a
+    biased method answers only where least squares or the pencil found a mode: else nothing is
+    identified (before: zeta 0.001-0.095 at 14-60 Hz, from noise, with errors far below the
+    difference). The same record with a zeta-0.5 decay of 20 dB (above the noise for less than
+    a period) is identified, within its errors."""
+    import math
+
+    import numpy as np
+
+    from fpse_lab.analysis.methods import analyze_decay
+    from fpse_lab.analysis.modal import NotIdentifiable
+
+    t = np.arange(1800) / 1000.0
+    s, wd = 0.5 * 2 * math.pi * 5.6, 2 * math.pi * 5.6 * math.sqrt(0.75)
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        noise = 1.0 + 0.07 * rng.standard_normal(t.size)
+        with pytest.raises(NotIdentifiable, match="above the noise"):
+            analyze_decay(noise, 1000.0, noise=0.07, frequency_hz=4.85)
+        a = analyze_decay(noise + np.exp(-s * t) * np.cos(wd * t - rng.uniform(-3, 3)), 1000.0, noise=0.07,
+                          frequency_hz=4.85)
+        assert abs(a.chosen.zeta - 0.5) < 4 * a.chosen.zeta_stderr

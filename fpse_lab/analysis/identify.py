@@ -562,8 +562,9 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
         if release >= hi - 1:  # the decay starts after the window: the event marks the grab
             release = model = None
     if release is None:
-        release, model = _release_before(y, filled, good, safe, int(first_swing + margin), period, f, fs / q, noise,
-                                         max_modes, previous)
+        # the first swing's end, plus the margin or a quarter of it, is after the release too
+        ends = [safe] + [e for e in (int(first_swing + margin), int(first_swing + margin / 4)) if e < safe]
+        release, model = _release_before(y, filled, good, ends, period, f, fs / q, noise, max_modes, previous)
         how = "change point of the signal" + (f" (the pluck event at {ch.t0_s + event / fs:.4g} s does not mark "
                                               f"the release: a grab?)" if event is not None else "")
     raw_release = start + release * q
@@ -583,22 +584,21 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
     return parts
 
 
-def _release_before(y, filled, good, safe: int, earlier: int, period: float, f_hz: float, fs: float, noise: float,
+def _release_before(y, filled, good, ends: list[int], period: float, f_hz: float, fs: float, noise: float,
                     max_modes: int, previous=None):
-    """The release in the 1.25 periods before ``safe`` (``_release``), or, if the model from there
-    explains nothing before it (the release at the window's end), in those before ``earlier`` if
-    that brackets it: the envelope's peak lags a decay that is over in a period or two, and from
-    a safe start after it such a decay may have faded into a limit cycle of its frequency."""
-    def before(hi):
-        return _release(y, filled, good, int(max(0, hi - 1.25 * period)), hi, period, f_hz, fs, noise, max_modes,
-                        previous)
-
-    found = before(safe)
-    if found[0] >= safe - 1 and earlier < safe:
-        retry = before(earlier)
-        if retry[0] < earlier - 1:
-            return retry
-    return found
+    """The release in the 1.25 periods before the first of ``ends`` (decreasing; ``_release``),
+    or, if the model from there explains nothing before it (the release at the window's end),
+    before the next end that brackets it: the envelope's peak lags a decay that is over in a period
+    or two, and from a safe start after it such a decay may have faded into a limit cycle of its
+    frequency. Without one that brackets it, the first."""
+    first = None
+    for hi in ends:
+        found = _release(y, filled, good, int(max(0, hi - 1.25 * period)), hi, period, f_hz, fs, noise, max_modes,
+                         previous)
+        first = first or found
+        if found[0] < hi - 1:
+            return found
+    return first
 
 
 def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: int, period: float, f_hz: float,

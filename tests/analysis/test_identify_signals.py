@@ -242,3 +242,22 @@ def test_heavy_decay_into_a_limit_cycle_frequency_from_the_whole_record():
         x, _ = _pluck(np.random.default_rng(k), 0.5, 5.6, 40, duration=2.0, phase=phase, lc=0.1)
         _, _, f = _read_segment(ArrayChannel("x", "mm", FS, x), 0, x.size, 1.59, skip=320)
         assert abs(f / 5.6 - 1) < 0.05, (phase, f)
+
+
+def test_heavy_slow_decay_into_a_limit_cycle_released_before_it_fades():
+    """A trial of the accuracy grid (zeta 0.5 at 1.59 Hz, 60 dB, 16-bit, into a 10 % limit
+    cycle, no event): the envelope's time constant is the hold's and the cycle's (0.9 s, the
+    decay's 0.2 s), so the margin after the first swing is a quarter period (175 ms) and from
+    there too the model is mostly the cycle; a quarter of the margin after the first swing
+    brackets the release (before: 251 samples late, zeta 0.18 +- 230)."""
+    from accuracy_bench import load
+
+    bench = load()
+    cell = dict(zeta=0.5, fn=1.59, snr=60, noise="q16", drift=0.0, lc=0.1)
+    rng = np.random.default_rng(bench.cell_seed(cell))
+    for _ in range(8):  # the cell's trials 0-7: trial 7 has no event
+        rec = bench.make_record(cell, rng)
+    out = bench.run_fpse(rec, with_event=False)
+    assert abs(out["discarded"]) <= 5
+    assert abs(out["zeta"] - 0.5) < 4 * out["zeta_se"]
+    assert out["zeta_se"] < 5 * rec["bound"].zeta_stderr

@@ -686,13 +686,7 @@ def release_changepoint(y: np.ndarray, lo: int, hi: int, free: np.ndarray, noise
         held = np.minimum((seg[None, :] - f[cands, None]) ** 2, cap[None, :]) * (idx[None, :] < cands[:, None])
         return held.sum(axis=1) + tail[cands]
 
-    # coarse to fine: about 64 candidates, then 16 around the best at an eighth of the spacing, ...
-    step = max(1, m // 64)
-    cands = np.arange(0, m, step)
-    best = int(cands[np.argmin(cost(cands))])
-    while step > 1:
-        lo_c, hi_c = max(0, best - step), min(m, best + step + 1)
-        step = max(1, step // 8)
-        cands = np.arange(lo_c, hi_c, step)
-        best = int(cands[np.argmin(cost(cands))])
-    return lo + best
+    # every candidate, a few hundred at a time (a coarse grid refined around its best missed the
+    # narrow minimum of a slow decay released near its extreme: 34 samples early at 1.59 Hz)
+    costs = np.concatenate([cost(c) for c in np.array_split(np.arange(m), max(1, m // 256))])
+    return lo + int(np.argmin(costs))

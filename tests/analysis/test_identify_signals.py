@@ -261,3 +261,20 @@ def test_heavy_slow_decay_into_a_limit_cycle_released_before_it_fades():
     assert abs(out["discarded"]) <= 5
     assert abs(out["zeta"] - 0.5) < 4 * out["zeta_se"]
     assert out["zeta_se"] < 5 * rec["bound"].zeta_stderr
+
+
+def test_slow_decay_released_near_its_extreme_is_released_there():
+    """A trial of the accuracy grid (zeta 0.31 at 1.59 Hz, 60 dB, 16-bit, no event): released
+    near its extreme, the decay leaves the hold slowly and the change point's cost has a narrow
+    minimum at the release between broad shoulders; a coarse grid refined around its best
+    missed it (34 samples early, zeta 5.5 stderr low). Every candidate is evaluated."""
+    from accuracy_bench import load
+
+    bench = load()
+    cell = dict(zeta=0.31, fn=1.59, snr=60, noise="q16", drift=0.0, lc=0.0)
+    rng = np.random.default_rng(bench.cell_seed(cell))
+    for _ in range(24):  # the cell's trials 0-23: trial 23 has no event
+        rec = bench.make_record(cell, rng)
+    out = bench.run_fpse(rec, with_event=False)
+    assert abs(out["discarded"]) <= 3
+    assert abs(out["zeta"] - 0.31) < 3 * out["zeta_se"]

@@ -84,6 +84,7 @@ LIMIT_CYCLE_MODEL_ALPHA = 1e-2  # ... but it enters the model already at this le
                                 # decay's own frequency is nearly degenerate with it, and a decay's
                                 # error without a cycle the data hint at would be far too small
 MAX_ROUNDS = 5
+BELOW_NOISE = 3.0  # a decay starts at least this many noise std above it (else it is none)
 
 
 @dataclass(frozen=True)
@@ -1099,22 +1100,25 @@ def _choose(a: DecayAnalysis) -> tuple[str, str, ModeEstimate, list[str]]:
 
 
 def _below_noise(a: DecayAnalysis, duration: float) -> str:
-    """Why least squares' mode is not a decay above the noise ("" if it is): the Wald statistic
-    of its amplitude (its two linear coefficients) below the threshold of a mode searched for
-    over the peak region (TEST_ALPHA over the independent frequencies there, at least one)."""
+    """Why least squares' mode is not a decay above the noise ("" if it is): its amplitude at
+    the record's start below BELOW_NOISE noise std, or the Wald statistic of its amplitude (its
+    two linear coefficients, the model's other parameters known: a nuisance component nearly
+    degenerate with the decay widens its error, not its presence) below the threshold of a mode
+    searched for over the peak region (TEST_ALPHA over the independent frequencies there)."""
     fit, i = a.fit, a.primary
+    Jw = fit.whitened_jacobian
+    if Jw is None:
+        return ""
     j = fit.structure.baseline_order + 1 + 2 * i
-    b, C = fit.beta[j:j + 2], fit.curvature_cov[j:j + 2, j:j + 2]  # not widened: whether, not how well
-    try:
-        stat = float(b @ np.linalg.solve(C, b))
-    except np.linalg.LinAlgError:
+    b, Jj = fit.beta[j:j + 2], Jw[:, j:j + 2]
+    s2 = fit.whitened_rss / max(1, fit.n_samples - fit.structure.n_params)
+    stat = float(b @ (Jj.T @ Jj) @ b) / s2
+    threshold = chi2_isf(TEST_ALPHA / max(1.0, duration * (a.peak_region_hz[1] - a.peak_region_hz[0])), 2)
+    amplitude, noise = fit.amplitude(i)[0], float(np.std(fit.residual))
+    if stat >= threshold and amplitude >= BELOW_NOISE * noise:
         return ""
-    searched = max(1.0, duration * (a.peak_region_hz[1] - a.peak_region_hz[0]))
-    threshold = chi2_isf(TEST_ALPHA / searched, 2)
-    if stat >= threshold:
-        return ""
-    return (f"no decay above the noise: least squares' best mode has an amplitude Wald statistic of "
-            f"{stat:.3g} (threshold {threshold:.3g})")
+    return (f"no decay above the noise: least squares' best mode starts at {amplitude:.3g} ({amplitude / noise:.2g} "
+            f"noise std) with an amplitude Wald statistic of {stat:.3g} (threshold {threshold:.3g})")
 
 
 def _cross_check(m: ModeEstimate, o: ModeEstimate, name: str, other: str) -> tuple[ModeEstimate, str]:

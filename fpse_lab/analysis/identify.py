@@ -57,7 +57,8 @@ from fpse_lab.analysis.threads import small_blas
 
 LENGTH_UNITS = {"m", "mm", "um", "µm", "μm", "in", "mil"}
 MAX_WINDOW_PERIODS = 50  # of a limit cycle or growth, read for its amplitude and frequency
-ENVELOPE_BAND_HZ = (0.3, 150.0)  # frequencies the segmentation looks for
+ENVELOPE_BAND_HZ = (0.3, 150.0)
+LOUD = 5.0  # a decay's loud part: above this many robust noise std  # frequencies the segmentation looks for
 MIN_SAMPLES = 16
 MAX_DECAY_TIME_CONSTANTS = 10  # of the envelope: how long a decay record is read at most ...
 MAX_DECAY_PERIODS = 60  # ... or this many periods, whichever is longer
@@ -519,9 +520,7 @@ def _read_segment(ch: Channel, start: int, stop: int, f_hint_hz: float, skip: in
     # decay's envelope is mostly its hold's step, and its frequency low)
     k = max(1, int(fs / q // (8 * max(25.0, 4 * f_hint_hz))))
     if clean.size >= 16 * k:
-        x = block_means(clean, k)
-        u = np.arange(x.size) - (x.size - 1) / 2
-        x = x - x.mean() - u * (float(u @ x) / float(u @ u))  # less its line: a drift is no peak
+        x = _loud_part(_detrended(block_means(clean, k)), 16)
         try:
             peak = spectral_peak(x, fs / q / k, 1.0, min_hz=max(ENVELOPE_BAND_HZ[0], fs / q / x.size / k * 2),
                                  stderr=False)
@@ -529,6 +528,30 @@ def _read_segment(ch: Channel, start: int, stop: int, f_hint_hz: float, skip: in
         except NotIdentifiable:
             pass
     return y, q, f
+
+
+def _detrended(x: np.ndarray) -> np.ndarray:
+    """x less its least-squares line (a drift is no spectral peak)."""
+    u = np.arange(x.size) - (x.size - 1) / 2
+    return x - x.mean() - u * (float(u @ x) / float(u @ u))
+
+
+def _loud_part(x: np.ndarray, shortest: int) -> np.ndarray:
+    """x up to its last sample more than LOUD x the noise's robust std in its last quarter, at
+    least ``shortest`` samples: a heavily damped decay is above the noise for a period or two
+    of a record of seconds, and over the whole record its broad spectral peak is barely above
+    the noise's. The quarter's strongest sinusoid (at its periodogram peak) is no noise: a
+    limit cycle that follows the decay keeps the whole record loud."""
+    tail = x[-max(4, x.size // 4):]
+    pad = 8 * tail.size  # the peak to an eighth of a bin: the sinusoid is removed, not leaked
+    k = int(np.argmax(np.abs(np.fft.rfft(tail - tail.mean(), pad))[1:])) + 1
+    u = 2 * math.pi * k * np.arange(tail.size) / pad
+    C = np.column_stack([np.ones(tail.size), np.cos(u), np.sin(u)])
+    rest = tail - C @ np.linalg.lstsq(C, tail, rcond=None)[0]
+    scale = 1.4826 * float(np.median(np.abs(rest - np.median(rest))))
+    loud = np.flatnonzero(np.abs(x) > LOUD * scale)
+    end = int(loud[-1]) + 1 if loud.size else x.size
+    return x[:max(end, shortest)]
 
 
 def _pluck_near(events: list, ch: Channel, lo: int, hi: int) -> int | None:
@@ -578,8 +601,9 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
         if release >= hi - 1:  # the decay starts after the window: the event marks the grab
             release = model = None
     if release is None:
-        lo, hi = int(max(0, safe - 1.25 * period)), safe
-        release, model = _release(y, filled, good, lo, hi, period, f, fs / q, noise, max_modes, previous)
+        # the first swing's end, plus the margin or a quarter of it, is after the release too
+        ends = [safe] + [e for e in (int(first_swing + margin), int(first_swing + margin / 4)) if e < safe]
+        release, model = _release_before(y, filled, good, ends, period, f, fs / q, noise, max_modes, previous)
         how = "change point of the signal" + (f" (the pluck event at {ch.t0_s + event / fs:.4g} s does not mark "
                                               f"the release: a grab?)" if event is not None else "")
     raw_release = start + release * q
@@ -597,6 +621,23 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
     if not parts:
         raise TooShort(f"less than one clean period ({1 / f:.3g} s) of decay")
     return parts
+
+
+def _release_before(y, filled, good, ends: list[int], period: float, f_hz: float, fs: float, noise: float,
+                    max_modes: int, previous=None):
+    """The release in the 1.25 periods before the first of ``ends`` (decreasing; ``_release``),
+    or, if the model from there explains nothing before it (the release at the window's end),
+    before the next end that brackets it: the envelope's peak lags a decay that is over in a period
+    or two, and from a safe start after it such a decay may have faded into a limit cycle of its
+    frequency. Without one that brackets it, the first."""
+    first = None
+    for hi in ends:
+        found = _release(y, filled, good, int(max(0, hi - 1.25 * period)), hi, period, f_hz, fs, noise, max_modes,
+                         previous)
+        first = first or found
+        if found[0] < hi - 1:
+            return found
+    return first
 
 
 def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: int, period: float, f_hz: float,

@@ -86,6 +86,7 @@ LIMIT_CYCLE_MODEL_ALPHA = 1e-2  # ... but it enters the model already at this le
                                 # error without a cycle the data hint at would be far too small
 MAX_ROUNDS = 5
 KEEP_TESTS = ("wald", "likelihood_ratio")  # the tests that keep a component in the model
+BELOW_NOISE = 3.0  # a decay starts at least this many noise std above it (else it is none)
 
 
 @dataclass(frozen=True)
@@ -385,8 +386,12 @@ def peak_region(y: np.ndarray, fs: float, peak: Peak) -> tuple[float, float]:
     return float(max(0.0, f[lo] - 2 * df)), float(f[hi] + 2 * df)
 
 
-def _in_region(m: ModeEstimate, region) -> bool:
-    return region[0] <= m.fd_hz <= region[1]
+def _in_region(m: ModeEstimate, region, widened: bool = False) -> bool:
+    """Whether the mode's damped frequency lies in the spectral peak ``region``, ``widened`` by
+    the mode's own half-power bandwidth: a heavily damped decay's peak is broad and its maximum
+    low, and beside a limit cycle the region is the cycle's narrow line."""
+    width = abs(m.sigma_per_s) / math.pi if widened else 0.0
+    return region[0] - width <= m.fd_hz <= region[1] + width
 
 
 # --------------------------------------------------------------------------- model selection
@@ -942,8 +947,8 @@ def _oscillates(m: ModeEstimate, duration: float) -> bool:
 
 
 def primary_mode(fit: StructuredFit, duration: float, region=None, by: str = "amplitude") -> int:
-    """The main mode: of the oscillating damped modes (inside the spectral peak region, if
-    any is), the one with the largest amplitude at the release (``by="amplitude"``: what the
+    """The main mode: of the oscillating damped modes (inside the spectral peak region widened
+    by the mode's half-power bandwidth, if any is: ``_in_region``), the one with the largest amplitude at the release (``by="amplitude"``: what the
     model selection builds on) or the one that carries the most of the signal's energy over
     the record, A^2 (1 - e^(-2 sigma T)) / (2 sigma) (``by="energy"``: the mode that is
     reported, see ``reported_mode``). Other components may be anything that improves the fit
@@ -978,7 +983,8 @@ def _main_index(modes, amplitudes, sigmas, duration: float, region, by: str) -> 
     any is, the largest amplitude (``by="amplitude"``) or energy over ``duration``; 0 if none
     oscillates."""
     ok = [_oscillates(m, duration) for m in modes]
-    inside = [o and (region is None or _in_region(m, region)) for m, o in zip(modes, ok)]
+    # as ``_choose`` judges a mode: in the region widened by its own bandwidth
+    inside = [o and (region is None or _in_region(m, region, widened=True)) for m, o in zip(modes, ok)]
     pool = inside if any(inside) else ok
     if by == "energy":
         score = [_energy(a, s, duration) if p else -1.0 for a, s, p in zip(amplitudes, sigmas, pool)]
@@ -1079,6 +1085,11 @@ def _choose(a: DecayAnalysis) -> tuple[str, str, ModeEstimate, list[str]]:
     why_not, warns = [], []
     lo, hi = a.peak_region_hz
     duration = a.n_samples / a.sample_rate_hz
+    if a.fit is not None and (below := _below_noise(a, duration)):
+        raise NotIdentifiable(below)  # the best-fitting mode is noise: no method has a decay to measure
+    if a.fit is None and a.pencil is None:  # nor is there one where the biased methods would look
+        raise NotIdentifiable("no mode above the noise: least squares " + a.errors.get("least_squares", "failed")
+                              + "; matrix_pencil " + a.errors.get("matrix_pencil", "failed"))
     for name in ("least_squares", "matrix_pencil", "hilbert", "log_decrement", "half_power"):
         m = a.mode(name)
         if m is None:
@@ -1087,8 +1098,7 @@ def _choose(a: DecayAnalysis) -> tuple[str, str, ModeEstimate, list[str]]:
         if not (math.isfinite(m.zeta_stderr) and 0 < m.zeta < 0.9):
             why_not.append(f"{name} gave no damping ratio (zeta {m.zeta:.3g})")
             continue
-        width = abs(m.sigma_per_s) / math.pi  # the mode's own half-power bandwidth: a heavily damped
-        if not lo - width <= m.fd_hz <= hi + width:  # decay's peak is broad and its maximum low
+        if not _in_region(m, (lo, hi), widened=True):
             why_not.append(f"{name}'s f_d {m.fd_hz:.4g} Hz lies outside the spectral peak ({lo:.4g}-{hi:.4g} Hz)")
             continue
         if m.fd_hz * duration < 1:
@@ -1122,6 +1132,28 @@ def _choose(a: DecayAnalysis) -> tuple[str, str, ModeEstimate, list[str]]:
                 chosen = widened
         return name, what, chosen, warns
     raise NotIdentifiable("no method gave a damping ratio: " + "; ".join(why_not))
+
+
+def _below_noise(a: DecayAnalysis, duration: float) -> str:
+    """Why least squares' mode is not a decay above the noise ("" if it is): its amplitude at
+    the record's start below BELOW_NOISE noise std, or the Wald statistic of its amplitude (its
+    two linear coefficients, the model's other parameters known: a nuisance component nearly
+    degenerate with the decay widens its error, not its presence) below the threshold of a mode
+    searched for over the peak region (TEST_ALPHA over the independent frequencies there)."""
+    fit, i = a.fit, a.primary
+    Jw = fit.whitened_jacobian
+    if Jw is None:
+        return ""
+    j = fit.structure.baseline_order + 1 + 2 * i
+    b, Jj = fit.beta[j:j + 2], Jw[:, j:j + 2]
+    s2 = fit.whitened_rss / max(1, fit.n_samples - fit.structure.n_params)
+    stat = float(b @ (Jj.T @ Jj) @ b) / s2
+    threshold = chi2_isf(TEST_ALPHA / max(1.0, duration * (a.peak_region_hz[1] - a.peak_region_hz[0])), 2)
+    amplitude, noise = fit.amplitude(i)[0], float(np.std(fit.residual))
+    if stat >= threshold and amplitude >= BELOW_NOISE * noise:
+        return ""
+    return (f"no decay above the noise: least squares' best mode starts at {amplitude:.3g} ({amplitude / noise:.2g} "
+            f"noise std) with an amplitude Wald statistic of {stat:.3g} (threshold {threshold:.3g})")
 
 
 def _cross_check(m: ModeEstimate, o: ModeEstimate, name: str, other: str) -> tuple[ModeEstimate, str]:

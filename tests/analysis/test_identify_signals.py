@@ -243,3 +243,78 @@ def test_coloured_noise_alone_has_no_segments(rng):
     phi = ar1_with_corner(1.0, 50.0, FS).coefficients[0]
     _, segs = find_segments(ArrayChannel("x_p", "mm", FS, lfilter([1.0], [1.0, -phi], e)))
     assert segs == ()
+
+
+def test_heavy_decay_frequency_from_its_loud_part():
+    """zeta 0.5 at 24 Hz is above the noise for about two periods of a 2 s record: the
+    frequency that sets the release search (periods, margins) comes from those periods, not
+    from a spectral peak of the whole record (broad, barely above the noise's), nor from the
+    envelope's hint (the hold's step outweighs the decay there: 4 Hz)."""
+    from fpse_lab.analysis.identify import _read_segment
+
+    fd = 24.0 * math.sqrt(1 - 0.5**2)
+    for k, phase in enumerate(np.linspace(-3, 3, 8)):
+        x, _ = _pluck(np.random.default_rng(k), 0.5, 24.0, 40, duration=2.0, phase=phase)
+        _, _, f = _read_segment(ArrayChannel("x", "mm", FS, x), 0, x.size, 4.0, skip=320)  # 20 ms after it
+        assert abs(f / fd - 1) < 0.25, (phase, f)
+
+
+def test_heavy_decay_into_a_limit_cycle_released_before_it_fades():
+    """zeta 0.5 at 24 Hz into a 10 % limit cycle, no event: the envelope's peak lags the release
+    by a third of a period, and the decay selected from a safe start after it is mostly the
+    cycle (a light mode that explains nothing before it); the end of the first swing brackets
+    the release (without it: released 25-35 ms late, zeta 0.0 for 0.5)."""
+    for seed in (3, 11):
+        x, _ = _pluck(np.random.default_rng(seed), 0.5, 24.0, 40, duration=2.0, lc=0.1)
+        d = _decay(x)["decay"]
+        assert abs(d["release"]["time_s"] - 0.3) <= 0.004
+        assert abs(d["zeta"] - 0.5) < 4 * d["zeta_stderr"]
+
+
+def test_heavy_decay_into_a_limit_cycle_frequency_from_the_whole_record():
+    """zeta 0.5 at 5.6 Hz into a 10 % limit cycle at 5.6 Hz: the cycle keeps the whole record
+    loud (it is no noise), so the frequency comes from all of it, the cycle's line, not from the
+    first tenth of a second (before: the envelope's 1.6 Hz, the release search periods 3.5 x too
+    long and the release a period late)."""
+    from fpse_lab.analysis.identify import _read_segment
+
+    for k, phase in enumerate(np.linspace(-3, 3, 4)):
+        x, _ = _pluck(np.random.default_rng(k), 0.5, 5.6, 40, duration=2.0, phase=phase, lc=0.1)
+        _, _, f = _read_segment(ArrayChannel("x", "mm", FS, x), 0, x.size, 1.59, skip=320)
+        assert abs(f / 5.6 - 1) < 0.05, (phase, f)
+
+
+def test_heavy_slow_decay_into_a_limit_cycle_released_before_it_fades():
+    """A trial of the accuracy grid (zeta 0.5 at 1.59 Hz, 60 dB, 16-bit, into a 10 % limit
+    cycle, no event): the envelope's time constant is the hold's and the cycle's (0.9 s, the
+    decay's 0.2 s), so the margin after the first swing is a quarter period (175 ms) and from
+    there too the model is mostly the cycle; a quarter of the margin after the first swing
+    brackets the release (before: 251 samples late, zeta 0.18 +- 230)."""
+    from accuracy_bench import load
+
+    bench = load()
+    cell = dict(zeta=0.5, fn=1.59, snr=60, noise="q16", drift=0.0, lc=0.1)
+    rng = np.random.default_rng(bench.cell_seed(cell))
+    for _ in range(8):  # the cell's trials 0-7: trial 7 has no event
+        rec = bench.make_record(cell, rng)
+    out = bench.run_fpse(rec, with_event=False)
+    assert abs(out["discarded"]) <= 5
+    assert abs(out["zeta"] - 0.5) < 4 * out["zeta_se"]
+    assert out["zeta_se"] < 5 * rec["bound"].zeta_stderr
+
+
+def test_slow_decay_released_near_its_extreme_is_released_there():
+    """A trial of the accuracy grid (zeta 0.31 at 1.59 Hz, 60 dB, 16-bit, no event): released
+    near its extreme, the decay leaves the hold slowly and the change point's cost has a narrow
+    minimum at the release between broad shoulders; a coarse grid refined around its best
+    missed it (34 samples early, zeta 5.5 stderr low). Every candidate is evaluated."""
+    from accuracy_bench import load
+
+    bench = load()
+    cell = dict(zeta=0.31, fn=1.59, snr=60, noise="q16", drift=0.0, lc=0.0)
+    rng = np.random.default_rng(bench.cell_seed(cell))
+    for _ in range(24):  # the cell's trials 0-23: trial 23 has no event
+        rec = bench.make_record(cell, rng)
+    out = bench.run_fpse(rec, with_event=False)
+    assert abs(out["discarded"]) <= 3
+    assert abs(out["zeta"] - 0.31) < 3 * out["zeta_se"]

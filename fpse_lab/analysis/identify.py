@@ -57,8 +57,8 @@ from fpse_lab.analysis.threads import small_blas
 
 LENGTH_UNITS = {"m", "mm", "um", "µm", "μm", "in", "mil"}
 MAX_WINDOW_PERIODS = 50  # of a limit cycle or growth, read for its amplitude and frequency
-ENVELOPE_BAND_HZ = (0.3, 150.0)
-LOUD = 5.0  # a decay's loud part: above this many robust noise std  # frequencies the segmentation looks for
+ENVELOPE_BAND_HZ = (0.3, 150.0)  # frequencies the segmentation looks for
+LOUD = 5.0  # a decay's loud part: above this many robust noise std
 MIN_SAMPLES = 16
 MAX_DECAY_TIME_CONSTANTS = 10  # of the envelope: how long a decay record is read at most ...
 MAX_DECAY_PERIODS = 60  # ... or this many periods, whichever is longer
@@ -378,14 +378,14 @@ def _identify_channel(name: str, ch: Channel, events: list, max_modes: int) -> d
         try:
             if seg.regime == "decay":
                 parts = _analyze_decay_segment(ch, seg, env.noise_std, events, max_modes, previous)
-                a, t0, release = min(parts, key=lambda p: p[0].chosen.zeta_stderr / abs(p[0].chosen.zeta))
+                a, t0, release = _best_part(parts)
                 n_rec = _recovery(segments[k:], seg.stop, a, ch, events)
                 if n_rec:  # the limit cycle coming back after the decay cancelled it: the decay's record
                     seg = replace(seg, stop=segments[k + n_rec - 1].stop)
                     k += n_rec
                     row = _segment_row(seg, fs, ch.t0_s)
                     parts = _analyze_decay_segment(ch, seg, env.noise_std, events, max_modes, a.fit)
-                    a, t0, release = min(parts, key=lambda p: p[0].chosen.zeta_stderr / abs(p[0].chosen.zeta))
+                    a, t0, release = _best_part(parts)
                 row["decay"] = decay_dict(a, t0)
                 row["decay"]["release"] = release
                 if release["time_s"] is not None and release["time_s"] < row["start_s"]:
@@ -442,6 +442,11 @@ def _identify_channel(name: str, ch: Channel, events: list, max_modes: int) -> d
         "segments": rows,
         "warnings": channel_warnings,
     }
+
+
+def _best_part(parts: list) -> tuple:
+    """Of a decay's parts (analysis, t0, release), the best-determined (smallest relative error of zeta)."""
+    return min(parts, key=lambda p: p[0].chosen.zeta_stderr / abs(p[0].chosen.zeta))
 
 
 def _recovery(following: list[Segment], after: int, a: DecayAnalysis, ch: Channel, events: list) -> int:

@@ -138,6 +138,9 @@ def superblock_of_run(path: Path, what: str) -> Superblock:
 
 
 GCOL = b"GCOL"  # signature of a global heap collection (variable-length strings: attributes, /setup)
+# and the version (1) and three reserved zero bytes that follow it: HDF5 writes nothing else, and
+# the longer needle makes the scan of a large file faster (the fixed bytes are checked once, here)
+_GCOL_V1 = GCOL + b"\x01\0\0\0"
 _GCOL_MIN = 4096  # H5HG_MINSIZE: the smallest collection HDF5 writes
 
 
@@ -167,9 +170,9 @@ def global_heap_damage(path: str | os.PathLike, sb: Superblock) -> list[HeapDama
         if size < 16:
             return out
         with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as data:
-            pos = data.find(GCOL)
+            pos = data.find(_GCOL_V1)
             while pos != -1:
-                if pos + header <= size and data[pos + 4] == 1 and data[pos + 5:pos + 8] == b"\0\0\0":
+                if pos + header <= size:
                     length = int.from_bytes(data[pos + 8:pos + 8 + lengths], "little")
                     end = pos + length
                     if _GCOL_MIN <= length and end <= size:
@@ -182,7 +185,7 @@ def global_heap_damage(path: str | os.PathLike, sb: Superblock) -> list[HeapDama
                                 out.append(HeapDamage(pos, p, end))
                                 break
                             p += need
-                pos = data.find(GCOL, pos + 4)
+                pos = data.find(_GCOL_V1, pos + 4)
     return out
 
 

@@ -16,7 +16,8 @@ identification needs from them is small and is here, each checked against scipy 
 * ``analytic_signal``: x + i H[x] by FFT, zero-padded so that the ends do not wrap;
 * ``peaks``: local maxima (the middle of a flat top) at least ``distance`` samples apart,
   higher ones first (scipy.signal.find_peaks with ``distance``);
-* ``runs``: [start, stop) of the runs of True in a mask.
+* ``runs``: [start, stop) of the runs of True in a mask;
+* ``median``: numpy's median of a 1-D array, faster.
 """
 
 from __future__ import annotations
@@ -114,6 +115,18 @@ def _gamma_fraction(a: float, x: float) -> float:
         if abs(delta - 1.0) < 1e-16:
             break
     return h
+
+
+def median(x: np.ndarray) -> float:
+    """``np.median`` of the 1-D float array ``x``, the same value, from one partition (numpy's
+    median partitions at three places, which takes several times as long: it is run on every
+    block of the envelope)."""
+    n = x.size
+    if n == 0 or np.isnan(x).any():
+        return math.nan
+    k = n // 2
+    p = np.partition(x, k)
+    return float(p[k]) if n % 2 else float((p[:k].max() + p[k]) / 2)
 
 
 # --------------------------------------------------------------------------- filters

@@ -36,7 +36,7 @@ from typing import Iterable
 
 import numpy as np
 from fpse_lab.analysis.channel import Channel
-from fpse_lab.analysis.dsp import chi2_isf, fast_length, runs
+from fpse_lab.analysis.dsp import chi2_isf, fast_length, median, runs
 from fpse_lab.analysis.modal import NotIdentifiable
 from fpse_lab.analysis.spectrum import noise_std
 
@@ -374,7 +374,7 @@ def _band_gain_of_rfft(n: int, fs: float, f_lo: float, f_hi: float) -> np.ndarra
 def _analytic_band(x: np.ndarray, keep_from: int, keep: int, fs: float, f_lo: float, f_hi: float,
                    D: int) -> np.ndarray:
     """The band-passed analytic signal of ``x`` at every D-th sample, for x[keep_from:keep_from + keep]."""
-    x = x - np.median(x)  # what is left of the rest offset is a small step at the padded ends
+    x = x - median(x)  # what is left of the rest offset is a small step at the padded ends
     n = D * fast_length(-(-2 * x.size // D))
     X = np.fft.rfft(x, n) * _band_gain_of_rfft(n, fs, f_lo, f_hi)
     Z = np.zeros(n, dtype=complex)

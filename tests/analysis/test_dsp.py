@@ -89,3 +89,12 @@ def test_identify_imports_no_scipy():
             "print(sorted(m for m in sys.modules if m.startswith('scipy')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 10, 11, 1000, 75001])
+def test_median_is_numpys(n):
+    rng = np.random.default_rng(n)
+    for x in (rng.standard_normal(n) * 1e-3 + 1.5, np.round(rng.standard_normal(n), 1)):  # ties too
+        assert dsp.median(x) == np.median(x)
+    assert math.isnan(dsp.median(np.append(rng.standard_normal(n), np.nan)))
+    assert math.isnan(dsp.median(np.empty(0)))

@@ -621,12 +621,19 @@ def block_sums(x: np.ndarray, q: int) -> np.ndarray:
     """Sums of consecutive blocks of ``q`` samples (a partial last block is dropped)."""
     n = x.size // q * q
     blocks = x[:n].reshape(-1, q)
-    if q >= 8:  # numpy's (pairwise) sum along the axis
+    if q >= 16:  # numpy's (pairwise) sum along the axis
         return blocks.sum(axis=1)
     # a short block: added up column by column, in numpy's order, at a fraction of the time of
-    # numpy's sum along a short axis
-    out = blocks[:, 0].astype(float)  # a copy
-    for j in range(1, q):
+    # numpy's sum along a short axis: fewer than 8 terms one after the other; 8 to 15 as 8
+    # partial sums added pairwise, then the rest one after the other
+    if q < 8:
+        out = blocks[:, 0].astype(float)  # a copy
+        first = 1
+    else:
+        c = [blocks[:, j] for j in range(8)]
+        out = ((c[0] + c[1]) + (c[2] + c[3])) + ((c[4] + c[5]) + (c[6] + c[7]))
+        first = 8
+    for j in range(first, q):
         out += blocks[:, j]
     return out
 

@@ -95,3 +95,11 @@ def test_release_after_a_hold_is_where_the_hold_ends(make, rng):
     t, x = make.pluck_train(FS, 3.0, [1.0], 0.02, 3.0, 0.5, 0.2, 1e-3, rng, hold_s=0.5)
     i = release_index(x, int(1.0 * FS), FS / 3.0, 1e-3)
     assert 1.0 <= t[i] < 1.0 + 0.08 / 3.0  # 0.35 rad of the swing after the release
+
+
+def test_block_sums_are_numpys_sums_to_the_bit():
+    from fpse_lab.analysis.segment import block_sums
+
+    x = np.random.default_rng(3).standard_normal(20 * 1009) * 1e3 + 7.0
+    for q in range(1, 21):
+        assert np.array_equal(block_sums(x, q), x[: x.size // q * q].reshape(-1, q).sum(axis=1)), q

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import glob
 import os
-import socket
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -125,7 +124,9 @@ class Run:
         """For a live file: ``"recording"`` when its writer process runs on this machine,
         ``"dead"`` when it does not, ``"unknown"`` when it was written on another machine."""
         pid, host = self.attrs.get("writer_pid"), self.attrs.get("writer_host")
-        if not pid or host != socket.gethostname():
+        from ..runs.writer import host_name
+
+        if not pid or host != host_name():
             return "unknown"
         try:
             os.kill(int(pid), 0)

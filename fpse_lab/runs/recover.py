@@ -35,7 +35,6 @@ import math
 import mmap
 import os
 import shutil
-import socket
 import struct
 import tempfile
 from dataclasses import dataclass, field
@@ -49,7 +48,7 @@ from fpse_lab.errors import UserError
 from fpse_lab.runs.h5channel import H5_ERRORS
 from fpse_lab.runs.h5channel import python_value as _python
 from fpse_lab.runs.writer import (
-    FIELD_DTYPES, LIBVER, STOP_STATUSES, RunWriter, field_names, finish_run, now_iso, stream_groups,
+    FIELD_DTYPES, LIBVER, STOP_STATUSES, RunWriter, field_names, finish_run, host_name, now_iso, stream_groups,
 )
 
 SWMR_READ_ATTEMPTS = 24  # retries sleep 1, 2, 4 ... ns: 24 attempts wait ~30 ms in all (HDF5's 100: minutes)
@@ -304,7 +303,7 @@ def writer_alive(attrs) -> bool:
         pid = int(pid)
     except (TypeError, ValueError):
         return False
-    return pid > 0 and host == socket.gethostname() and _alive(pid)
+    return pid > 0 and host == host_name() and _alive(pid)
 
 
 def _alive(pid: int) -> bool:

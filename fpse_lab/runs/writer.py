@@ -26,7 +26,6 @@ import os
 import re
 import shutil
 import signal
-import socket
 import threading
 import time
 import warnings
@@ -119,6 +118,14 @@ def _os_message(exc: BaseException) -> str:
 def now_iso() -> str:
     """The current time, ISO 8601 in UTC."""
     return datetime.now(timezone.utc).isoformat(timespec="microseconds")
+
+
+def host_name() -> str:
+    """This machine's name, as ``writer_host`` records it (socket is imported on use: at
+    start-up it would cost every command about 4 ms)."""
+    import socket
+
+    return socket.gethostname()
 
 
 def to_json(obj) -> str:
@@ -475,7 +482,7 @@ class RunWriter:
             "setup_path": str(doc["setup_path"]),
             "software_version": doc["software_version"],
             "metadata_json": to_json(doc.get("metadata", {})),
-            "writer_host": socket.gethostname(),
+            "writer_host": host_name(),
             "writer_pid": os.getpid(),
         }
         f.attrs.update(attrs)

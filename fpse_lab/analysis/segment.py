@@ -581,7 +581,7 @@ def _classify(env: Envelope, pa: int, pb: int, onset: str) -> list[Segment]:
     change = slope * (t[-1] - t[reach])
     # a decay that settles into a limit cycle falls fast and then stays: the envelope's later
     # half well below the peak is a decay too (its model holds the limit cycle)
-    settles = a.size - reach >= 6 and np.median(a[(reach + a.size) // 2:]) < a[reach:last + 1].max() / 1.5
+    settles = a.size - reach >= 6 and median(a[(reach + a.size) // 2:]) < a[reach:last + 1].max() / 1.5
     if change < -math.log(1.1) or settles:
         # the release is the envelope's peak (a hold before it is a lower plateau)
         peak = reach + int(np.argmax(a[reach:last + 1]))
@@ -604,11 +604,12 @@ def _log_slope(t: np.ndarray, a: np.ndarray) -> tuple[float, float]:
     if t.size < 3:
         return 0.0, math.inf
     y = np.log(a)
-    A = np.column_stack([np.ones_like(t), t])
-    coef, res, *_ = np.linalg.lstsq(A, y, rcond=None)
-    r = y - A @ coef
-    var = float(r @ r) / (t.size - 2) / float(np.sum((t - t.mean()) ** 2))
-    return float(coef[1]), math.sqrt(var)
+    dt = t - t.mean()
+    stt = float(dt @ dt)
+    dy = y - y.mean()
+    slope = float(dt @ dy) / stt
+    r = dy - slope * dt
+    return slope, math.sqrt(float(r @ r) / (t.size - 2) / stt)
 
 
 def block_means(x: np.ndarray, q: int) -> np.ndarray:

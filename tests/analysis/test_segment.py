@@ -103,3 +103,17 @@ def test_block_sums_are_numpys_sums_to_the_bit():
     x = np.random.default_rng(3).standard_normal(20 * 1009) * 1e3 + 7.0
     for q in range(1, 21):
         assert np.array_equal(block_sums(x, q), x[: x.size // q * q].reshape(-1, q).sum(axis=1)), q
+
+
+def test_log_slope_is_the_least_squares_line_of_ln_a():
+    from fpse_lab.analysis.segment import _log_slope
+
+    rng = np.random.default_rng(5)
+    t = np.arange(300) / 104.0
+    a = 0.4 * np.exp(-2.5 * t) * np.exp(0.01 * rng.standard_normal(t.size))
+    slope, se = _log_slope(t, a)
+    (b, c), cov = np.polyfit(t, np.log(a), 1, cov="unscaled")
+    r = np.log(a) - (b * t + c)
+    assert slope == pytest.approx(b, rel=1e-12)
+    assert se == pytest.approx(math.sqrt(cov[0, 0] * (r @ r) / (t.size - 2)), rel=1e-9)
+    assert _log_slope(t[:2], a[:2]) == (0.0, math.inf)

@@ -16,7 +16,7 @@ identification needs from them is small and is here, each checked against scipy 
 * ``analytic_signal``: x + i H[x] by FFT, zero-padded so that the ends do not wrap;
 * ``peaks``: local maxima (the middle of a flat top) at least ``distance`` samples apart,
   higher ones first (scipy.signal.find_peaks with ``distance``);
-* ``runs``: [start, stop) of the runs of True in a mask;
+* ``runs``: [start, stop) of the runs of True in a mask; ``window_max``: a running maximum;
 * ``median``: numpy's median of a 1-D array, faster.
 """
 
@@ -237,6 +237,18 @@ def peaks(x: np.ndarray, distance: int = 1) -> np.ndarray:
             keep[lo:hi] = [False] * (hi - lo)
             keep[i] = True
     return idx[np.array(keep, dtype=bool)]
+
+
+def window_max(x: np.ndarray, w: int) -> np.ndarray:
+    """max(x[i:i + w]) for every i = 0 .. x.size - w, by doubling: maxima over spans of 1, 2, 4
+    ... samples, the last two (overlapping) spans making w (log2 w passes, not w)."""
+    out, span = x, 1
+    while 2 * span <= w:
+        out = np.maximum(out[:-span], out[span:])
+        span *= 2
+    if span < w:
+        out = np.maximum(out[:out.size - (w - span)], out[w - span:])
+    return out
 
 
 def runs(mask: np.ndarray) -> list[tuple[int, int]]:

@@ -36,7 +36,7 @@ from typing import Iterable
 
 import numpy as np
 from fpse_lab.analysis.channel import Channel
-from fpse_lab.analysis.dsp import chi2_isf, fast_length, median, runs
+from fpse_lab.analysis.dsp import chi2_isf, fast_length, median, runs, window_max
 from fpse_lab.analysis.modal import NotIdentifiable
 from fpse_lab.analysis.spectrum import noise_std
 
@@ -513,8 +513,8 @@ def _rises(a: np.ndarray, offset: int, period_points: float, rate_hz: float) -> 
     w = _rise_window(period_points, rate_hz)
     if a.size < 3:
         return []
-    ahead = np.lib.stride_tricks.sliding_window_view(np.concatenate([a[1:], np.zeros(w)]), w).max(axis=1)
-    behind = np.lib.stride_tricks.sliding_window_view(np.concatenate([np.zeros(w), a[:-1]]), w).max(axis=1)
+    ahead = window_max(np.concatenate([a[1:], np.zeros(w)]), w)
+    behind = window_max(np.concatenate([np.zeros(w), a[:-1]]), w)
     rising = (ahead >= 3 * a) & (ahead >= 0.5 * behind)
     spans: list[list[int]] = []
     for i, j in runs(rising):  # runs less than a rise window apart are one rise

@@ -98,3 +98,10 @@ def test_median_is_numpys(n):
         assert dsp.median(x) == np.median(x)
     assert math.isnan(dsp.median(np.append(rng.standard_normal(n), np.nan)))
     assert math.isnan(dsp.median(np.empty(0)))
+
+
+@pytest.mark.parametrize("w", [1, 2, 3, 7, 8, 9, 64, 75, 200])
+def test_window_max_is_the_maximum_of_every_window(w):
+    x = np.random.default_rng(w).standard_normal(200)
+    expected = [x[i:i + w].max() for i in range(x.size - w + 1)]
+    assert np.array_equal(dsp.window_max(x, w), expected)

@@ -16,7 +16,8 @@ identification needs from them is small and is here, each checked against scipy 
 * ``analytic_signal``: x + i H[x] by FFT, zero-padded so that the ends do not wrap;
 * ``peaks``: local maxima (the middle of a flat top) at least ``distance`` samples apart,
   higher ones first (scipy.signal.find_peaks with ``distance``);
-* ``runs``: [start, stop) of the runs of True in a mask.
+* ``runs``: [start, stop) of the runs of True in a mask; ``window_max``: a running maximum;
+* ``median``: numpy's median of a 1-D array, faster.
 """
 
 from __future__ import annotations
@@ -114,6 +115,18 @@ def _gamma_fraction(a: float, x: float) -> float:
         if abs(delta - 1.0) < 1e-16:
             break
     return h
+
+
+def median(x: np.ndarray) -> float:
+    """``np.median`` of the 1-D float array ``x``, the same value, from one partition (numpy's
+    median partitions at three places, which takes several times as long: it is run on every
+    block of the envelope)."""
+    n = x.size
+    if n == 0 or np.isnan(x).any():
+        return math.nan
+    k = n // 2
+    p = np.partition(x, k)
+    return float(p[k]) if n % 2 else float((p[:k].max() + p[k]) / 2)
 
 
 # --------------------------------------------------------------------------- filters
@@ -224,6 +237,18 @@ def peaks(x: np.ndarray, distance: int = 1) -> np.ndarray:
             keep[lo:hi] = [False] * (hi - lo)
             keep[i] = True
     return idx[np.array(keep, dtype=bool)]
+
+
+def window_max(x: np.ndarray, w: int) -> np.ndarray:
+    """max(x[i:i + w]) for every i = 0 .. x.size - w, by doubling: maxima over spans of 1, 2, 4
+    ... samples, the last two (overlapping) spans making w (log2 w passes, not w)."""
+    out, span = x, 1
+    while 2 * span <= w:
+        out = np.maximum(out[:-span], out[span:])
+        span *= 2
+    if span < w:
+        out = np.maximum(out[:out.size - (w - span)], out[w - span:])
+    return out
 
 
 def runs(mask: np.ndarray) -> list[tuple[int, int]]:

@@ -36,7 +36,7 @@ from typing import Iterable
 
 import numpy as np
 from fpse_lab.analysis.channel import Channel
-from fpse_lab.analysis.dsp import chi2_isf, fast_length, runs
+from fpse_lab.analysis.dsp import chi2_isf, fast_length, median, runs, window_max
 from fpse_lab.analysis.modal import NotIdentifiable
 from fpse_lab.analysis.spectrum import noise_std
 
@@ -374,7 +374,7 @@ def _band_gain_of_rfft(n: int, fs: float, f_lo: float, f_hi: float) -> np.ndarra
 def _analytic_band(x: np.ndarray, keep_from: int, keep: int, fs: float, f_lo: float, f_hi: float,
                    D: int) -> np.ndarray:
     """The band-passed analytic signal of ``x`` at every D-th sample, for x[keep_from:keep_from + keep]."""
-    x = x - np.median(x)  # what is left of the rest offset is a small step at the padded ends
+    x = x - median(x)  # what is left of the rest offset is a small step at the padded ends
     n = D * fast_length(-(-2 * x.size // D))
     X = np.fft.rfft(x, n) * _band_gain_of_rfft(n, fs, f_lo, f_hi)
     Z = np.zeros(n, dtype=complex)
@@ -513,8 +513,8 @@ def _rises(a: np.ndarray, offset: int, period_points: float, rate_hz: float) -> 
     w = _rise_window(period_points, rate_hz)
     if a.size < 3:
         return []
-    ahead = np.lib.stride_tricks.sliding_window_view(np.concatenate([a[1:], np.zeros(w)]), w).max(axis=1)
-    behind = np.lib.stride_tricks.sliding_window_view(np.concatenate([np.zeros(w), a[:-1]]), w).max(axis=1)
+    ahead = window_max(np.concatenate([a[1:], np.zeros(w)]), w)
+    behind = window_max(np.concatenate([np.zeros(w), a[:-1]]), w)
     rising = (ahead >= 3 * a) & (ahead >= 0.5 * behind)
     spans: list[list[int]] = []
     for i, j in runs(rising):  # runs less than a rise window apart are one rise
@@ -581,7 +581,7 @@ def _classify(env: Envelope, pa: int, pb: int, onset: str) -> list[Segment]:
     change = slope * (t[-1] - t[reach])
     # a decay that settles into a limit cycle falls fast and then stays: the envelope's later
     # half well below the peak is a decay too (its model holds the limit cycle)
-    settles = a.size - reach >= 6 and np.median(a[(reach + a.size) // 2:]) < a[reach:last + 1].max() / 1.5
+    settles = a.size - reach >= 6 and median(a[(reach + a.size) // 2:]) < a[reach:last + 1].max() / 1.5
     if change < -math.log(1.1) or settles:
         # the release is the envelope's peak (a hold before it is a lower plateau)
         peak = reach + int(np.argmax(a[reach:last + 1]))
@@ -604,11 +604,12 @@ def _log_slope(t: np.ndarray, a: np.ndarray) -> tuple[float, float]:
     if t.size < 3:
         return 0.0, math.inf
     y = np.log(a)
-    A = np.column_stack([np.ones_like(t), t])
-    coef, res, *_ = np.linalg.lstsq(A, y, rcond=None)
-    r = y - A @ coef
-    var = float(r @ r) / (t.size - 2) / float(np.sum((t - t.mean()) ** 2))
-    return float(coef[1]), math.sqrt(var)
+    dt = t - t.mean()
+    stt = float(dt @ dt)
+    dy = y - y.mean()
+    slope = float(dt @ dy) / stt
+    r = dy - slope * dt
+    return slope, math.sqrt(float(r @ r) / (t.size - 2) / stt)
 
 
 def block_means(x: np.ndarray, q: int) -> np.ndarray:
@@ -621,12 +622,19 @@ def block_sums(x: np.ndarray, q: int) -> np.ndarray:
     """Sums of consecutive blocks of ``q`` samples (a partial last block is dropped)."""
     n = x.size // q * q
     blocks = x[:n].reshape(-1, q)
-    if q >= 8:  # numpy's (pairwise) sum along the axis
+    if q >= 16:  # numpy's (pairwise) sum along the axis
         return blocks.sum(axis=1)
     # a short block: added up column by column, in numpy's order, at a fraction of the time of
-    # numpy's sum along a short axis
-    out = blocks[:, 0].astype(float)  # a copy
-    for j in range(1, q):
+    # numpy's sum along a short axis: fewer than 8 terms one after the other; 8 to 15 as 8
+    # partial sums added pairwise, then the rest one after the other
+    if q < 8:
+        out = blocks[:, 0].astype(float)  # a copy
+        first = 1
+    else:
+        c = [blocks[:, j] for j in range(8)]
+        out = ((c[0] + c[1]) + (c[2] + c[3])) + ((c[4] + c[5]) + (c[6] + c[7]))
+        first = 8
+    for j in range(first, q):
         out += blocks[:, j]
     return out
 

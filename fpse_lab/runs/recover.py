@@ -35,7 +35,6 @@ import math
 import mmap
 import os
 import shutil
-import socket
 import struct
 import tempfile
 from dataclasses import dataclass, field
@@ -49,7 +48,7 @@ from fpse_lab.errors import UserError
 from fpse_lab.runs.h5channel import H5_ERRORS
 from fpse_lab.runs.h5channel import python_value as _python
 from fpse_lab.runs.writer import (
-    FIELD_DTYPES, LIBVER, STOP_STATUSES, RunWriter, field_names, finish_run, now_iso, stream_groups,
+    FIELD_DTYPES, LIBVER, STOP_STATUSES, RunWriter, field_names, finish_run, host_name, now_iso, stream_groups,
 )
 
 SWMR_READ_ATTEMPTS = 24  # retries sleep 1, 2, 4 ... ns: 24 attempts wait ~30 ms in all (HDF5's 100: minutes)
@@ -138,6 +137,9 @@ def superblock_of_run(path: Path, what: str) -> Superblock:
 
 
 GCOL = b"GCOL"  # signature of a global heap collection (variable-length strings: attributes, /setup)
+# and the version (1) and three reserved zero bytes that follow it: HDF5 writes nothing else, and
+# the longer needle makes the scan of a large file faster (the fixed bytes are checked once, here)
+_GCOL_V1 = GCOL + b"\x01\0\0\0"
 _GCOL_MIN = 4096  # H5HG_MINSIZE: the smallest collection HDF5 writes
 
 
@@ -167,9 +169,9 @@ def global_heap_damage(path: str | os.PathLike, sb: Superblock) -> list[HeapDama
         if size < 16:
             return out
         with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as data:
-            pos = data.find(GCOL)
+            pos = data.find(_GCOL_V1)
             while pos != -1:
-                if pos + header <= size and data[pos + 4] == 1 and data[pos + 5:pos + 8] == b"\0\0\0":
+                if pos + header <= size:
                     length = int.from_bytes(data[pos + 8:pos + 8 + lengths], "little")
                     end = pos + length
                     if _GCOL_MIN <= length and end <= size:
@@ -182,7 +184,7 @@ def global_heap_damage(path: str | os.PathLike, sb: Superblock) -> list[HeapDama
                                 out.append(HeapDamage(pos, p, end))
                                 break
                             p += need
-                pos = data.find(GCOL, pos + 4)
+                pos = data.find(_GCOL_V1, pos + 4)
     return out
 
 
@@ -301,7 +303,7 @@ def writer_alive(attrs) -> bool:
         pid = int(pid)
     except (TypeError, ValueError):
         return False
-    return pid > 0 and host == socket.gethostname() and _alive(pid)
+    return pid > 0 and host == host_name() and _alive(pid)
 
 
 def _alive(pid: int) -> bool:

@@ -4,8 +4,7 @@
 infinity become ``None`` (JSON has no NaN), numpy scalars and arrays become Python numbers
 and lists, dataclasses their fields (or their own ``to_dict()`` when they have one), paths
 strings, tuples and sets lists. ``dumps(obj)`` is ``json.dumps(plain(obj))`` with
-``allow_nan=False``, so a stray NaN can never produce invalid JSON; indented (``--json``), it
-writes that same text in one pass over ``obj`` (``_indented``).
+``allow_nan=False``, so a stray NaN can never produce invalid JSON.
 """
 
 from __future__ import annotations
@@ -14,7 +13,6 @@ import dataclasses
 import enum
 import json
 import math
-from json.encoder import encode_basestring
 from collections.abc import Mapping
 from pathlib import PurePath
 from typing import Any
@@ -62,62 +60,4 @@ def plain(obj: Any) -> Any:
 
 def dumps(obj: Any, indent: int | None = None) -> str:
     """Strict JSON text of ``obj`` (NaN/inf as null, numpy and dataclasses allowed), UTF-8 kept."""
-    if indent is None:  # json's C encoder
-        return json.dumps(plain(obj), allow_nan=False, ensure_ascii=False)
-    return _indented(obj, indent)
-
-
-def _indented(obj: Any, indent: int) -> str:
-    """``json.dumps(plain(obj), indent=indent, ensure_ascii=False)``, the same text, written in one
-    pass over ``obj`` without the copy (json's indenting encoder is pure Python, and a result of
-    ``fpse-lab identify`` has tens of thousands of values). Plain values are written as they are;
-    anything else is written as ``plain`` makes it."""
-    parts: list[str] = []
-    out = parts.append
-    step = " " * indent
-
-    def write(v: Any, pad: str) -> None:
-        t = type(v)
-        if t is str:
-            out(encode_basestring(v))
-        elif t is float:
-            out(float.__repr__(v) if math.isfinite(v) else "null")  # as plain: NaN and infinity are null
-        elif v is None:
-            out("null")
-        elif v is True:
-            out("true")
-        elif v is False:
-            out("false")
-        elif t is int:
-            out(int.__repr__(v))
-        elif t is dict:
-            if not v:
-                out("{}")
-                return
-            inner = pad + step
-            sep = "{\n" + inner
-            for k, item in v.items():
-                out(sep)
-                out(encode_basestring(k if type(k) is str else str(k)))
-                out(": ")
-                write(item, inner)
-                sep = ",\n" + inner
-            out("\n" + pad + "}")
-        elif t is list or t is tuple:
-            if not v:
-                out("[]")
-                return
-            inner = pad + step
-            sep = "[\n" + inner
-            for item in v:
-                out(sep)
-                write(item, inner)
-                sep = ",\n" + inner
-            out("\n" + pad + "]")
-        elif isinstance(v, str):  # a str subclass, which plain keeps as it is
-            out(encode_basestring(v))
-        else:  # numpy values, dataclasses, paths, sets, mappings ...
-            write(plain(v), pad)
-
-    write(obj, "")
-    return "".join(parts)
+    return json.dumps(plain(obj), indent=indent, allow_nan=False, ensure_ascii=False)

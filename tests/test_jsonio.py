@@ -62,27 +62,3 @@ def test_any_nested_value_dumps_as_strict_json(value):
                                              (math.inf, None), (-math.inf, None), ("3", 3.0)])
 def test_finite_or_none(value, expected):
     assert finite_or_none(value) == expected
-
-
-class Name(str):
-    pass
-
-
-def test_indented_dumps_is_json_dumps_of_plain():
-    value = {
-        "nan": math.nan, "np": [np.float64(1.5), np.float32(np.inf), np.int64(3), np.bool_(False)],
-        "array": np.array([[1.0, np.nan]]), "nested": {"empty": {}, "list": [], "tuple": (1, (2.5, None))},
-        "text": "é \"quoted\"\n", Name("sub"): Name("class"), 7: True, 2.5: Point(np.float64(2.0), (math.inf,)),
-        "object": WithToDict(), "set": {2}, "path": Path("/tmp/x.h5"), "big": 10**30, "neg": -0.0,
-    }
-    for indent in (2, 4, 0):
-        assert dumps(value, indent) == json.dumps(plain(value), indent=indent, allow_nan=False, ensure_ascii=False)
-    assert dumps(math.nan, 2) == "null" and dumps([], 2) == "[]" and dumps("x", 2) == '"x"'
-
-
-@given(st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(),
-                    lambda inner: st.lists(inner, max_size=4) | st.tuples(inner, inner)
-                    | st.dictionaries(st.text() | st.integers() | st.booleans(), inner, max_size=4),
-                    max_leaves=20))
-def test_any_nested_value_dumps_indented_as_json_dumps_of_plain(value):
-    assert dumps(value, 2) == json.dumps(plain(value), indent=2, allow_nan=False, ensure_ascii=False)

@@ -716,11 +716,12 @@ def release_changepoint(y: np.ndarray, lo: int, hi: int, free: np.ndarray, noise
     tail = np.concatenate([np.cumsum(r2[::-1])[::-1], [0.0]])  # tail[k] = sum of r2[k:]
     idx = np.arange(m)
 
-    def cost(cands):
-        held = np.minimum((seg[None, :] - f[cands, None]) ** 2, cap[None, :]) * (idx[None, :] < cands[:, None])
+    def cost(cands):  # ascending candidates: only the samples before the last of them are held
+        n = int(cands[-1])
+        held = np.minimum((seg[None, :n] - f[cands, None]) ** 2, cap[None, :n]) * (idx[None, :n] < cands[:, None])
         return held.sum(axis=1) + tail[cands]
 
-    # every candidate, a few hundred at a time (a coarse grid refined around its best missed the
-    # narrow minimum of a slow decay released near its extreme: 34 samples early at 1.59 Hz)
-    costs = np.concatenate([cost(c) for c in np.array_split(np.arange(m), max(1, m // 256))])
+    # every candidate, 64 at a time (a coarse grid refined around its best missed the narrow
+    # minimum of a slow decay released near its extreme: 34 samples early at 1.59 Hz)
+    costs = np.concatenate([cost(c) for c in np.array_split(np.arange(m), max(1, m // 64))])
     return lo + int(np.argmin(costs))

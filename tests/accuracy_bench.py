@@ -20,3 +20,15 @@ def load():
     module = sys.modules["decay_accuracy"]
     module.ESTIMATORS = ("fpse",)
     return module
+
+
+def trial(cell: dict, k: int) -> tuple:
+    """The benchmark module and trial ``k`` (from 0) of ``cell``, the record the benchmark makes
+    for it (a cell's trials share one generator seeded by the cell, so trials 0..k are made)."""
+    import numpy as np
+
+    bench = load()
+    rng = np.random.default_rng(bench.cell_seed(cell))
+    for _ in range(k + 1):
+        rec = bench.make_record(cell, rng)
+    return bench, rec

@@ -290,13 +290,10 @@ def test_heavy_slow_decay_into_a_limit_cycle_released_before_it_fades():
     decay's 0.2 s), so the margin after the first swing is a quarter period (175 ms) and from
     there too the model is mostly the cycle; a quarter of the margin after the first swing
     brackets the release (before: 251 samples late, zeta 0.18 +- 230)."""
-    from accuracy_bench import load
+    from accuracy_bench import trial
 
-    bench = load()
     cell = dict(zeta=0.5, fn=1.59, snr=60, noise="q16", drift=0.0, lc=0.1)
-    rng = np.random.default_rng(bench.cell_seed(cell))
-    for _ in range(8):  # the cell's trials 0-7: trial 7 has no event
-        rec = bench.make_record(cell, rng)
+    bench, rec = trial(cell, 7)  # trial 7 has no event (odd trials have none)
     out = bench.run_fpse(rec, with_event=False)
     assert abs(out["discarded"]) <= 5
     assert abs(out["zeta"] - 0.5) < 4 * out["zeta_se"]
@@ -308,13 +305,10 @@ def test_slow_decay_released_near_its_extreme_is_released_there():
     near its extreme, the decay leaves the hold slowly and the change point's cost has a narrow
     minimum at the release between broad shoulders; a coarse grid refined around its best
     missed it (34 samples early, zeta 5.5 stderr low). Every candidate is evaluated."""
-    from accuracy_bench import load
+    from accuracy_bench import trial
 
-    bench = load()
     cell = dict(zeta=0.31, fn=1.59, snr=60, noise="q16", drift=0.0, lc=0.0)
-    rng = np.random.default_rng(bench.cell_seed(cell))
-    for _ in range(24):  # the cell's trials 0-23: trial 23 has no event
-        rec = bench.make_record(cell, rng)
+    bench, rec = trial(cell, 23)  # trial 23 has no event
     out = bench.run_fpse(rec, with_event=False)
     assert abs(out["discarded"]) <= 3
     assert abs(out["zeta"] - 0.31) < 3 * out["zeta_se"]

@@ -90,15 +90,10 @@ def test_a_heavily_damped_release_is_not_taken_back_into_the_hold():
     then the decay; no pluck event): its release was put 70 ms early, in the hold, and the
     decay fitted as zeta 0.32 at 3.2 Hz. Found from the signal alone, the release is now within
     a few samples and the decay the true one."""
-    import numpy as np
+    from accuracy_bench import trial
 
-    from accuracy_bench import load
-
-    bench = load()
     cell = dict(zeta=0.5, fn=5.6, snr=40, noise="white", drift=0.0, lc=0.0)
-    rng = np.random.default_rng(bench.cell_seed(cell))
-    for _ in range(90):
-        rec = bench.make_record(cell, rng)
+    bench, rec = trial(cell, 89)
     row = bench.run_fpse(rec, with_event=False)
     assert abs(row["discarded"]) <= 8, row
     assert abs(row["zeta"] - 0.5) < 5 * row["zeta_se"] and abs(row["fn"] - 5.6) < 5 * row["fn_se"], row
@@ -108,13 +103,10 @@ def test_a_weak_cycle_that_just_entered_the_model_is_reported_with_the_p_value_t
     """A pure decay (the grid's zeta 0.005, 1.59 Hz, 40 dB, drift cell, trial 74) where a cycle
     passed its score test at p = 0.008 (it enters the model at 1e-2) but is too weak to call a
     limit cycle: the warning said "p = nan" (it looked only at Wald and likelihood-ratio tests)."""
-    from accuracy_bench import load
+    from accuracy_bench import trial
 
-    bench = load()
     cell = dict(zeta=0.005, fn=1.59, snr=40, noise="white", drift=0.05, lc=0.0)
-    rng = np.random.default_rng(bench.cell_seed(cell))
-    for _ in range(75):
-        rec = bench.make_record(cell, rng)
+    bench, rec = trial(cell, 74)
     ch = bench.ArrayChannel("x", "mm", bench.FS, rec["x"])
     d = bench.identify_record({"x": ch}, [])["channels"]["x"]["decay"]
     assert d["limit_cycle"] is not None and d["limit_cycle"]["significant"] is False

@@ -17,7 +17,7 @@ identification needs from them is small and is here, each checked against scipy 
 * ``peaks``: local maxima (the middle of a flat top) at least ``distance`` samples apart,
   higher ones first (scipy.signal.find_peaks with ``distance``);
 * ``runs``: [start, stop) of the runs of True in a mask; ``window_max``: a running maximum;
-* ``median``: numpy's median of a 1-D array, faster.
+* ``median``: numpy's median of a 1-D array, faster; ``detrended``: x less its least-squares line.
 """
 
 from __future__ import annotations
@@ -127,6 +127,12 @@ def median(x: np.ndarray) -> float:
     k = n // 2
     p = np.partition(x, k)
     return float(p[k]) if n % 2 else float((p[:k].max() + p[k]) / 2)
+
+
+def detrended(x: np.ndarray) -> np.ndarray:
+    """x (evenly spaced samples) less its least-squares straight line."""
+    u = np.arange(x.size) - (x.size - 1) / 2
+    return x - x.mean() - u * (float(u @ x) / float(u @ u))
 
 
 # --------------------------------------------------------------------------- filters

@@ -40,7 +40,7 @@ import numpy as np
 
 from fpse_lab import __version__
 from fpse_lab.analysis.channel import Channel
-from fpse_lab.analysis.dsp import chi2_sf
+from fpse_lab.analysis.dsp import chi2_sf, detrended
 from fpse_lab.analysis.decay import fit_damped_sinusoids
 from fpse_lab.analysis.methods import (
     METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, decay_model,
@@ -525,7 +525,7 @@ def _read_segment(ch: Channel, start: int, stop: int, f_hint_hz: float, skip: in
     # decay's envelope is mostly its hold's step, and its frequency low)
     k = max(1, int(fs / q // (8 * max(25.0, 4 * f_hint_hz))))
     if clean.size >= 16 * k:
-        x = _loud_part(_detrended(block_means(clean, k)), 16)
+        x = _loud_part(detrended(block_means(clean, k)), 16)
         try:
             peak = spectral_peak(x, fs / q / k, 1.0, min_hz=max(ENVELOPE_BAND_HZ[0], fs / q / x.size / k * 2),
                                  stderr=False)
@@ -533,12 +533,6 @@ def _read_segment(ch: Channel, start: int, stop: int, f_hint_hz: float, skip: in
         except NotIdentifiable:
             pass
     return y, q, f
-
-
-def _detrended(x: np.ndarray) -> np.ndarray:
-    """x less its least-squares line (a drift is no spectral peak)."""
-    u = np.arange(x.size) - (x.size - 1) / 2
-    return x - x.mean() - u * (float(u @ x) / float(u @ u))
 
 
 def _loud_part(x: np.ndarray, shortest: int) -> np.ndarray:

@@ -64,7 +64,7 @@ from fpse_lab.analysis.crb import cramer_rao_bound
 from fpse_lab.analysis.decay import (
     DampedSinusoid, LogDecrement, Structure, StructuredFit, fit_structure, legendre_basis, log_decrement,
 )
-from fpse_lab.analysis.dsp import chi2_isf, chi2_logsf, chi2_sf
+from fpse_lab.analysis.dsp import chi2_isf, chi2_logsf, chi2_sf, detrended
 from fpse_lab.analysis.hilbert import Backbone, freevib
 from fpse_lab.analysis.modal import ModeEstimate, NotIdentifiable
 from fpse_lab.analysis.noise import NoiseModel, fit_ar, white, whiten
@@ -364,10 +364,8 @@ def _peak(y: np.ndarray, fs: float, noise: float, stderr: bool = True) -> tuple[
     """The spectral peak (above one cycle in the record) and its region of the record less its
     straight line: a drift's spectrum is strongest at the lowest bins, and a heavily damped
     decay's peak is low and broad."""
-    n = y.size
-    u = np.arange(n) - (n - 1) / 2
-    d = y - y.mean() - u * (float(u @ y) / float(u @ u))
-    peak = spectral_peak(d, fs, noise, min_hz=fs / n, stderr=stderr)
+    d = detrended(y)
+    peak = spectral_peak(d, fs, noise, min_hz=fs / y.size, stderr=stderr)
     return peak, peak_region(d, fs, peak)
 
 

@@ -42,6 +42,7 @@ from fpse_lab import __version__
 from fpse_lab.analysis.channel import Channel
 from fpse_lab.analysis.dsp import chi2_sf, detrended
 from fpse_lab.analysis.decay import fit_damped_sinusoids
+from fpse_lab.analysis.hold import held_release
 from fpse_lab.analysis.methods import (
     METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, decay_model,
     limit_cycle_significant, limit_cycle_test, refit_model, unaveraged_beta, with_secondary,
@@ -64,6 +65,9 @@ MAX_DECAY_TIME_CONSTANTS = 10  # of the envelope: how long a decay record is rea
 MAX_DECAY_PERIODS = 60  # ... or this many periods, whichever is longer
 RELEASE_PASSES = 3
 RELEASE_TOLERANCE = 0.01  # of a period: where the release stops being looked for again
+HOLD_REACH = 0.5  # of a period: how far the held model may move the change point's release
+HOLD_WINDOW = 3.0  # periods after the release the held model is fitted on
+HOLD_HEAD = 16  # samples a hold lasts at least (``_hold_end``)
 
 
 class TooShort(NotIdentifiable):
@@ -510,21 +514,36 @@ def _segment_row(seg: Segment, fs: float, t0: float) -> dict:
     }
 
 
-def _read_segment(ch: Channel, start: int, stop: int, f_hint_hz: float, skip: int = 0) -> tuple[np.ndarray, int, float]:
+def _read_segment(ch: Channel, start: int, stop: int, f_hint_hz: float, skip: int = 0,
+                  noise: float = 0.0) -> tuple[np.ndarray, int, float]:
     """Samples [start, stop), block-averaged to >= 20 samples per period of the top of the
     envelope band, and the dominant frequency: the spectral peak of the clean samples after the
     first ``skip`` (a hold before a release is a step that would pull the peak down), or the
-    envelope's ``f_hint_hz`` if that is higher. Returns (y, block, frequency)."""
+    envelope's ``f_hint_hz`` if that is higher. Where the samples start on a hold that ends
+    before ``skip`` (the envelope's segment may start after the first swing of a heavily damped
+    decay, whose frequency it then misses), also the peak after the hold (``noise``: the raw
+    samples' white-noise std), if higher. Returns (y, block, frequency)."""
     fs = float(ch.sample_rate_hz)
     q = max(1, int(fs // (20 * ENVELOPE_BAND_HZ[1])))
     y = read_block_means(ch, start, stop, q)
-    rest = y[skip // q:]
-    clean = rest[~np.isnan(rest)]
+    starts = [skip // q]
+    head = y[:starts[0]]
+    moved = None
+    if noise > 0 and head.size > 2 * HOLD_HEAD and not np.isnan(head).any():
+        # the hold's own spread where the noise is coloured (a white-noise std reads it low)
+        spread = 1.4826 * float(np.median(np.abs(head - np.median(head))))
+        moved = _hold_end(y, 0, starts[0], HOLD_HEAD, max(noise / math.sqrt(q), spread))
+    if moved is not None:
+        starts.append(moved)
     f = f_hint_hz
     # the peak on block means at 8 per period of 25 Hz or of four times the hint (a heavily damped
     # decay's envelope is mostly its hold's step, and its frequency low)
     k = max(1, int(fs / q // (8 * max(25.0, 4 * f_hint_hz))))
-    if clean.size >= 16 * k:
+    for i in starts:
+        rest = y[i:]
+        clean = rest[~np.isnan(rest)]
+        if clean.size < 16 * k:
+            continue
         x = _loud_part(detrended(block_means(clean, k)), 16)
         try:
             peak = spectral_peak(x, fs / q / k, 1.0, min_hz=max(ENVELOPE_BAND_HZ[0], fs / q / x.size / k * 2),
@@ -576,7 +595,7 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
     tau = -1.0 / seg.rate_per_s if seg.rate_per_s < 0 else math.inf
     longest = max(MAX_DECAY_TIME_CONSTANTS * tau if math.isfinite(tau) else 0.0, MAX_DECAY_PERIODS / seg.frequency_hz)
     stop = int(min(seg.stop, seg.start + longest * fs))
-    y, q, f = _read_segment(ch, start, stop, seg.frequency_hz, skip=lead)
+    y, q, f = _read_segment(ch, start, stop, seg.frequency_hz, skip=lead, noise=noise_raw)
     period = fs / f / q  # samples of y
     noise = noise_raw / math.sqrt(q)  # white noise averaged over blocks of q
     good = ~np.isnan(y)
@@ -695,11 +714,32 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
         lo, hi = int(max(lo0, release - period / 2)), int(min(hi0, release + period / 4))
         if back:
             break
+    dm, at = _held(y, good, at, dm, period, fs, model_from)
     try:  # the model's selection checked on the record from the release (one round: the first
         # swing may show a weak second mode or a drift the shorter record did not)
         return at, decay_model(None, fs, max_modes=max_modes, start=dm, rounds=1 if selected else None)
     except NotIdentifiable:
         return at, dm
+
+
+def _held(y: np.ndarray, good: np.ndarray, at: int, dm, period: float, fs: float, model_from):
+    """The release ``at`` (the change point's) moved to where the held model fits best
+    (``hold.held_release``, within HOLD_REACH periods, on the window from there to HOLD_WINDOW
+    periods after), the model refitted from there, and again until it stays (RELEASE_PASSES
+    at most). Unchanged where the window holds no hold or a NaN."""
+    reach = int(max(4, HOLD_REACH * period))
+    for _ in range(RELEASE_PASSES):
+        lo, hi = max(0, at - reach - 1), int(min(y.size, at + reach + HOLD_WINDOW * period))
+        if dm.fit is None or not good[lo:hi].all():
+            break
+        held = held_release(y, at, dm.raw_fit, dm.block, fs, lo, hi, reach)
+        if held is None or held.index == at:
+            break
+        refit = model_from(held.index, dm, refit=True)
+        if refit is None:
+            break
+        dm, at = refit, held.index
+    return dm, at
 
 
 def _after_the_hold(y: np.ndarray, lo: int, hi: int, period: float, noise: float) -> int:
@@ -709,16 +749,20 @@ def _after_the_hold(y: np.ndarray, lo: int, hi: int, period: float, noise: float
     away after a quarter period, so this never cuts a decay above the noise; it stops the change
     point of a heavily damped decay, whose model extrapolated back is vague, from taking the
     hold for its first swing."""
-    head = max(3, int(period / 16))
+    away = _hold_end(y, lo, hi, max(3, int(period / 16)), noise)
+    return lo if away is None else int(max(lo, away - period / 4))
+
+
+def _hold_end(y: np.ndarray, lo: int, hi: int, head: int, noise: float) -> int | None:
+    """Where y[lo:hi] first leaves, by 5 noise std, the level of its first ``head`` samples, if
+    they are a hold (level within that); None if they are not, or it never leaves."""
     if hi - lo <= 2 * head or not noise > 0:
-        return lo
+        return None
     level = float(np.median(y[lo:lo + head]))
     if np.any(np.abs(y[lo:lo + head] - level) > 5 * noise):
-        return lo  # not a hold: moving from the start
+        return None  # not a hold: moving from the start
     away = np.flatnonzero(np.abs(y[lo:hi] - level) > 5 * noise)
-    if away.size == 0:
-        return lo
-    return int(max(lo, lo + away[0] - period / 4))
+    return int(lo + away[0]) if away.size else None
 
 
 def _prediction_var(fit, terms) -> np.ndarray:

@@ -4,7 +4,11 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
+from fpse_lab.analysis.modal import NotIdentifiable
 from fpse_lab.analysis.spectrum import half_power, matrix_pencil, noise_std, spectral_peak
 
 FS = 1000.0
@@ -68,3 +72,19 @@ def test_matrix_pencil_separates_piston_and_displacer(make, rng):
     assert second.mode.zeta == pytest.approx(0.02, rel=0.03)
     assert second.amplitude == pytest.approx(0.2, rel=0.05)
     assert p.offset == pytest.approx(1.0, abs=0.01)
+
+
+@settings(max_examples=200, deadline=None)
+@given(arrays(np.float64, st.integers(8, 64), elements=st.floats(-1e3, 1e3)))
+def test_peak_lies_within_half_a_bin_of_the_strongest(x):
+    """Whatever the record (noise, 16 samples of it even), the peak is within half a bin of its
+    strongest bin, so never past the Nyquist frequency. The interpolation alone put a noise
+    peak of 16 block means at 200 Hz at 654 Hz (a zeta-0.5 decay's release then searched at it)."""
+    try:
+        peak = spectral_peak(x, 200.0, 1.0, stderr=False)
+    except NotIdentifiable:
+        return
+    X = np.abs(np.fft.rfft(x - x.mean()))
+    k = 1 + int(np.argmax(X[1:X.size - 1]))
+    assert abs(peak.freq_hz / peak.resolution_hz - k) <= 0.5
+    assert 0 < peak.freq_hz <= 100.0

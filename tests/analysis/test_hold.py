@@ -1,0 +1,98 @@
+"""The release where the held model fits best (fpse_lab.analysis.hold): against the explicit
+computation, the truth that made the record, and a record with no hold."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+
+from fpse_lab.analysis.decay import Structure, fit_structure
+from fpse_lab.analysis.hold import held_release, profile, residuals
+from fpse_lab.analysis.noise import NoiseModel, ar1_with_corner, white
+
+FS = 1000.0
+
+
+@pytest.mark.parametrize("noise", [white(1.0), ar1_with_corner(1.0, 50.0, FS), NoiseModel(1.0, 0.5, (0.5, -0.2, 0.1))],
+                         ids=["white", "ar1", "ar3"])
+@pytest.mark.parametrize("cycle", [False, True], ids=["decay", "with-cycle"])
+def test_profile_is_the_explicit_least_squares_at_every_release(noise, cycle):
+    """The prefix / suffix sums give, at every candidate, the whitened residual sum of squares
+    of the held design built and fitted explicitly."""
+    rng = np.random.default_rng(3)
+    n = 300
+    t = np.arange(n) / FS
+    E = np.exp(t[:, None] * np.array([-70 + 150j, -20 + 40j]))
+    cols = [np.ones(n), *E.real.T, *E.imag.T] + ([0.3 * np.cos(150 * t)] if cycle else [])
+    X = np.column_stack(cols)
+    x = rng.standard_normal(n) + X[:, :5] @ rng.standard_normal(5)
+    idx = np.arange(noise.order + 1, 80)
+    explicit = np.array([np.sum(residuals(x, X, 5, r, noise) ** 2) for r in idx])
+    np.testing.assert_allclose(profile(x, X, 5, idx, noise), explicit, rtol=1e-9)
+
+
+def _plucked(rng, zeta=0.5, fn=24.0, snr_db=40.0, n_hold=300, before=None):
+    """A hold at the release position, then a free decay from a random phase, in AR(1) noise
+    with a 50 Hz corner (the accuracy grid's). ``before``: the samples before the release
+    instead of the hold (a hand moving the piston)."""
+    wn = 2 * math.pi * fn
+    s, wd = zeta * wn, wn * math.sqrt(1 - zeta**2)
+    n = n_hold + 1000
+    tt = (np.arange(n) - n_hold) / FS
+    phase = rng.uniform(-math.pi, math.pi)
+    x = 1.0 + np.exp(-s * tt) * np.cos(wd * tt - phase)
+    x[:n_hold] = x[n_hold] if before is None else before(tt[:n_hold]) + x[n_hold]
+    sigma = 1 / math.sqrt(2) / 10 ** (snr_db / 20)
+    nm = ar1_with_corner(sigma, 50.0, FS)
+    e = nm.innovation_std * rng.standard_normal(n)
+    e[0] = sigma * rng.standard_normal()
+    return x + lfilter([1.0], [1.0, -nm.coefficients[0]], e), (s, wd)
+
+
+def _model_from(y, r0, rates):
+    """The decay's model fitted from r0 on (t = 0 at r0), as the change point's model is."""
+    t = np.arange(y.size - r0) / FS
+    return fit_structure(t, y[r0:], np.array(rates), Structure(0, 1, False))
+
+
+@pytest.mark.parametrize("offset", [-8, -3, -1, 1, 3, 8])
+def test_release_found_from_a_wrong_start(offset):
+    """From a release a few samples early (hold samples in the model's fit) or late, under
+    AR(1) noise, the held model's profile, with the model refitted from what it finds (as
+    identify does, three passes at most), finds the sample where the piston was let go."""
+    rng = np.random.default_rng(100 + offset)
+    found = []
+    for _ in range(5):
+        y, rates = _plucked(rng)
+        r = 300 + offset
+        for _ in range(3):
+            held = held_release(y, r, _model_from(y, r, rates), 1, FS, r - 22, r + 150, 21)
+            if held is None or held.index == r:
+                break
+            r = held.index
+        found.append(r)
+    assert found == [300] * 5
+
+
+def test_no_hold_before_the_release_is_no_release():
+    """A piston plucked while it still swings (at a tenth of the pluck's amplitude) was not
+    held: no release is returned and the change point's stands."""
+    rng = np.random.default_rng(7)
+    y, rates = _plucked(rng, before=lambda tt: 0.1 * np.sin(2 * math.pi * 24.0 * tt))
+    fit = _model_from(y, 300, rates)
+    assert held_release(y, 300, fit, 1, FS, 278, 450, 21) is None
+
+
+def test_release_of_a_grid_trial_the_change_point_put_early():
+    """Trial 1 of the accuracy grid's cell zeta 0.5, 24 Hz, 40 dB, AR(1) noise (no event): the
+    change point put the release 10 samples early (hold samples in the fit: zeta 0.435 +-
+    0.005, 14 standard errors off). Through identify, the release is now the true one."""
+    from accuracy_bench import trial
+
+    cell = dict(zeta=0.5, fn=24.0, snr=40, noise="ar1", drift=0.0, lc=0.0)
+    bench, rec = trial(cell, 1)
+    out = bench.run_fpse(rec, with_event=False)
+    assert out["discarded"] == 0
+    assert abs(out["zeta"] - 0.5) < 3 * out["zeta_se"]
+    assert abs(out["fn"] - 24.0) < 3 * out["fn_se"]

@@ -669,8 +669,11 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
     where it is extrapolated: ``_prediction_var``); the model's structure is fitted
     again from there and the change point found again (from half a period before to a quarter after,
     inside the first window) until it moves by less than RELEASE_TOLERANCE of a period
-    (RELEASE_PASSES at most); one round of the selection then checks the model on the record
-    from the release (the whole selection, when the model was the last decay's)."""
+    (RELEASE_PASSES at most); then moved to where the held model fits best (``_held``: the
+    change point's costs take the noise as white and the model as fixed, and under coloured
+    noise put the release a few samples early). One round of the selection then checks the
+    model on the record from the release (the whole selection, when the model was the last
+    decay's, or when that round changes it: then the held model's release again)."""
     def model_from(i, start=None, refit=False, rounds=None):
         clean = _runs(good[i:])
         stop = i + clean[0][1] if clean and clean[0][0] == 0 else i
@@ -717,7 +720,13 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
     dm, at = _held(y, good, at, dm, period, fs, model_from)
     try:  # the model's selection checked on the record from the release (one round: the first
         # swing may show a weak second mode or a drift the shorter record did not)
-        return at, decay_model(None, fs, max_modes=max_modes, start=dm, rounds=1 if selected else None)
+        checked = decay_model(None, fs, max_modes=max_modes, start=dm, rounds=1 if selected else None)
+        if selected and checked.fit is not None and checked.fit.structure != dm.fit.structure:
+            # it changed: the whole selection, and the release where that model holds
+            checked = decay_model(None, fs, max_modes=max_modes, start=checked)
+            if checked.fit is not None:
+                checked, at = _held(y, good, at, checked, period, fs, model_from)
+        return at, checked
     except NotIdentifiable:
         return at, dm
 
@@ -735,7 +744,8 @@ def _held(y: np.ndarray, good: np.ndarray, at: int, dm, period: float, fs: float
         held = held_release(y, at, dm.raw_fit, dm.block, fs, lo, hi, reach)
         if held is None or held.index == at:
             break
-        refit = model_from(held.index, dm, refit=True)
+        # the model refitted from there, or selected again if the refit fails
+        refit = model_from(held.index, dm, refit=True) or model_from(held.index, dm.fit)
         if refit is None:
             break
         dm, at = refit, held.index

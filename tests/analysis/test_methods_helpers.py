@@ -1,5 +1,7 @@
 """The helpers of analysis/methods.py and decay.py that choose what a decay reports."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -100,19 +102,22 @@ def test_a_heavily_damped_release_is_not_taken_back_into_the_hold():
 
 
 def test_a_weak_cycle_that_just_entered_the_model_is_reported_with_the_p_value_that_let_it_in():
-    """A pure decay (the grid's zeta 0.005, 1.59 Hz, 40 dB, drift cell, trial 74) where a cycle
-    passed its score test at p = 0.008 (it enters the model at 1e-2) but is too weak to call a
-    limit cycle: the warning said "p = nan" (it looked only at Wald and likelihood-ratio tests)."""
+    """A pure decay (the grid's zeta 0.005, 1.59 Hz, 20 dB, drift cell, trial 48) where a cycle
+    passed its score test (it enters the model at p < 1e-2) but is too weak to call a limit
+    cycle: the warning said "p = nan" (it looked only at Wald and likelihood-ratio tests). (The
+    trial this test had, 74 of the 40 dB cell, now has no cycle: the selection goes on when the
+    check on the record from the release changes the model.)"""
     from accuracy_bench import trial
 
-    cell = dict(zeta=0.005, fn=1.59, snr=40, noise="white", drift=0.05, lc=0.0)
-    bench, rec = trial(cell, 74)
+    cell = dict(zeta=0.005, fn=1.59, snr=20, noise="white", drift=0.05, lc=0.0)
+    bench, rec = trial(cell, 48)
     ch = bench.ArrayChannel("x", "mm", bench.FS, rec["x"])
     d = bench.identify_record({"x": ch}, [])["channels"]["x"]["decay"]
     assert d["limit_cycle"] is not None and d["limit_cycle"]["significant"] is False
-    score = [t for t in d["tests"] if t["component"] == "limit cycle" and t["test"] == "score"][-1]
+    cycle = [t for t in d["tests"] if t["component"] == "limit cycle"]
+    held = [t for t in cycle if t["test"] in ("wald", "likelihood_ratio")] or [t for t in cycle if t["passed"]]
     warning = next(w for w in d["warnings"] if "too weak to call a limit cycle" in w)
-    assert f"(p = {score['p_value']:.2g})" in warning, warning
+    assert math.isfinite(held[-1]["p_value"]) and f"(p = {held[-1]['p_value']:.2g})" in warning, warning
 
 
 def test_noise_alone_is_no_decay_and_a_heavy_decay_at_20_db_is():

@@ -117,16 +117,24 @@ def _gamma_fraction(a: float, x: float) -> float:
     return h
 
 
-def median(x: np.ndarray) -> float:
-    """``np.median`` of the 1-D float array ``x``, the same value, from one partition (numpy's
-    median partitions at three places, which takes several times as long: it is run on every
-    block of the envelope)."""
-    n = x.size
-    if n == 0 or np.isnan(x).any():
-        return math.nan
+def median(x: np.ndarray, axis: int | None = None):
+    """``np.median`` of the float array ``x``, the same value, from one partition (numpy's
+    median partitions at three places and checks for masked arrays, which takes several times
+    as long: it is run on every block of the envelope and on every decay's record). ``axis``
+    None: of the 1-D ``x``, a float; an axis: the medians along it, an array (NaN where a NaN
+    is among the values, as numpy's)."""
+    if axis is None:
+        n = x.size
+        if n == 0 or np.isnan(x).any():
+            return math.nan
+        k = n // 2
+        p = np.partition(x, k)
+        return float(p[k]) if n % 2 else float((p[:k].max() + p[k]) / 2)
+    n = x.shape[axis]
     k = n // 2
-    p = np.partition(x, k)
-    return float(p[k]) if n % 2 else float((p[:k].max() + p[k]) / 2)
+    p = np.moveaxis(np.partition(x, k, axis=axis), axis, -1)
+    m = p[..., k] if n % 2 else (p[..., :k].max(axis=-1) + p[..., k]) / 2
+    return np.where(np.isnan(x).any(axis=axis), math.nan, m)
 
 
 def detrended(x: np.ndarray) -> np.ndarray:

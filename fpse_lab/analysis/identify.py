@@ -40,7 +40,7 @@ import numpy as np
 
 from fpse_lab import __version__
 from fpse_lab.analysis.channel import Channel
-from fpse_lab.analysis.dsp import chi2_sf, detrended
+from fpse_lab.analysis.dsp import chi2_sf, detrended, median
 from fpse_lab.analysis.decay import fit_damped_sinusoids
 from fpse_lab.analysis.methods import (
     METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, decay_model,
@@ -547,7 +547,7 @@ def _loud_part(x: np.ndarray, shortest: int) -> np.ndarray:
     u = 2 * math.pi * k * np.arange(tail.size) / pad
     C = np.column_stack([np.ones(tail.size), np.cos(u), np.sin(u)])
     rest = tail - C @ np.linalg.lstsq(C, tail, rcond=None)[0]
-    scale = 1.4826 * float(np.median(np.abs(rest - np.median(rest))))
+    scale = 1.4826 * median(np.abs(rest - median(rest)))
     loud = np.flatnonzero(np.abs(x) > LOUD * scale)
     end = int(loud[-1]) + 1 if loud.size else x.size
     return x[:max(end, shortest)]
@@ -712,7 +712,7 @@ def _after_the_hold(y: np.ndarray, lo: int, hi: int, period: float, noise: float
     head = max(3, int(period / 16))
     if hi - lo <= 2 * head or not noise > 0:
         return lo
-    level = float(np.median(y[lo:lo + head]))
+    level = median(y[lo:lo + head])
     if np.any(np.abs(y[lo:lo + head] - level) > 5 * noise):
         return lo  # not a hold: moving from the start
     away = np.flatnonzero(np.abs(y[lo:hi] - level) > 5 * noise)

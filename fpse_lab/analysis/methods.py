@@ -64,7 +64,7 @@ from fpse_lab.analysis.crb import cramer_rao_bound
 from fpse_lab.analysis.decay import (
     DampedSinusoid, LogDecrement, Structure, StructuredFit, fit_structure, legendre_basis, log_decrement,
 )
-from fpse_lab.analysis.dsp import chi2_isf, chi2_logsf, chi2_sf, detrended
+from fpse_lab.analysis.dsp import chi2_isf, chi2_logsf, chi2_sf, detrended, median
 from fpse_lab.analysis.hilbert import Backbone, freevib
 from fpse_lab.analysis.modal import ModeEstimate, NotIdentifiable
 from fpse_lab.analysis.noise import NoiseModel, fit_ar, white, whiten
@@ -310,7 +310,7 @@ def _analysis(dm: DecayModel, max_modes: int, secondary: bool) -> DecayAnalysis:
         main = fit.mode(i_main)
         clean = y - _others(fit, t, region, i_main)
     else:
-        main, clean = None, y - np.median(y)
+        main, clean = None, y - median(y)
     if secondary:
         peak = _peak(y, fs, dm.noise_guess)[0]
         pencil = attempt("matrix_pencil", _pencil, y, fs, model_noise, dm.noise_guess, peak.freq_hz, max_modes, fit, t,
@@ -321,7 +321,7 @@ def _analysis(dm: DecayModel, max_modes: int, secondary: bool) -> DecayAnalysis:
             errors["hilbert"] = (f"not run: FREEVIB needs six periods and zeta below 0.2 "
                                  f"(zeta {main.zeta:.3g}, {main.fd_hz * t[-1]:.1f} periods)")
         else:
-            bb = attempt("hilbert", freevib, clean - np.median(clean), fs, model_noise.std,
+            bb = attempt("hilbert", freevib, clean - median(clean), fs, model_noise.std,
                          main.fd_hz if main is not None else peak.freq_hz)
         hp = attempt("half_power", half_power, clean, fs, model_noise.std)
     else:
@@ -688,7 +688,7 @@ def _energy_decay_rate(y: np.ndarray, fs: float, omega: float) -> float:
     exp(-2 sigma t), so sigma = ln(E_1 / E_2) / (2 T) (a limit cycle or drift that follows does
     not dilute it, as it would over the whole record); at least 0.01 omega. A record shorter
     than two periods: 63 % of the energy lies before t = 1 / (2 sigma)."""
-    x = (y - np.median(y)) ** 2
+    x = (y - median(y)) ** 2
     T = 2 * math.pi / omega
     n = int(round(T * fs))
     if n >= 2 and 2 * n <= x.size:

@@ -170,7 +170,7 @@ def decimate(channel: Channel, f_hi: float, chunk: int = 1 << 18) -> Decimated:
             st.short = (f, P[0])
     if size == 0:
         raise NotIdentifiable("record too short for an envelope")
-    sigma = float(np.median(st.noise)) * math.sqrt(q) if st.noise else math.nan
+    sigma = median(np.asarray(st.noise)) * math.sqrt(q) if st.noise else math.nan
     f, P = st.spectrum_f, st.spectrum_sum / st.spectrum_n if st.spectrum_n else None
     if P is None:
         f, P = st.short if st.short is not None else (np.zeros(1), np.zeros(1))
@@ -246,7 +246,7 @@ def _periodograms(blocks: np.ndarray, fs: float) -> tuple[list[float], np.ndarra
     band = (f >= fs / 4) & (f < 0.49 * fs)
     if band.sum() < 4:
         return [math.nan] * blocks.shape[0], f, P
-    return list(np.sqrt(np.median(P[:, band], axis=1) / math.log(2))), f, P
+    return list(np.sqrt(median(P[:, band], axis=1) / math.log(2))), f, P
 
 
 def channel_envelope(channel: Channel, *, band_hz: tuple[float, float] = (0.3, 150.0),
@@ -677,7 +677,7 @@ def release_index(y: np.ndarray, around: int, period: float, noise: float) -> in
     """
     lo = max(0, int(around - period))
     hi = min(y.size, int(around + period) + 1)
-    dev = np.abs(y[lo:hi] - np.median(y))
+    dev = np.abs(y[lo:hi] - median(y))
     top = dev.max()
     eps = min(max(0.02, 5 * noise / top), 0.25)  # at low SNR at most a quarter: the swing leaves it
     first = int(np.argmax(dev >= top * (1 - eps)))

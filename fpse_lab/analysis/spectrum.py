@@ -33,6 +33,7 @@ import numpy as np
 from fpse_lab.analysis.crb import cramer_rao_bound
 from fpse_lab.analysis.decay import DampedSinusoid
 from fpse_lab.analysis.dsp import analytic_signal  # noqa: F401  (re-exported: spectrum.analytic_signal)
+from fpse_lab.analysis.dsp import median
 from fpse_lab.analysis.modal import ModeEstimate, NotIdentifiable
 
 
@@ -50,7 +51,7 @@ def noise_std(x: np.ndarray, signal_hz: float = 0.0, sample_rate_hz: float = 1.0
         band = (f >= 1.5 * signal_hz) & (f < 0.49 * sample_rate_hz)
     if band.sum() < 4:
         raise NotIdentifiable("no band above the signal to measure the noise in")
-    return float(math.sqrt(np.median(P[band]) / math.log(2)))
+    return float(math.sqrt(median(P[band]) / math.log(2)))
 
 
 def noise_std_rel_error(n: int) -> float:

@@ -30,7 +30,18 @@ def finite_or_none(value: Any) -> float | None:
 
 def plain(obj: Any) -> Any:
     """``obj`` as plain, strict JSON values (see module docstring)."""
-    if obj is None or isinstance(obj, (str, bool)):
+    # the built-in types a result is mostly made of (tens of thousands of values in a long
+    # run's --json), by their exact type first: the same values as the checks below
+    kind = type(obj)
+    if kind is float:
+        return obj if math.isfinite(obj) else None
+    if kind is str or kind is int or kind is bool or obj is None:
+        return obj
+    if kind is dict:
+        return {k if type(k) is str else str(k): plain(v) for k, v in obj.items()}
+    if kind is list:
+        return [plain(v) for v in obj]
+    if isinstance(obj, (str, bool)):
         return obj
     if isinstance(obj, np.bool_):
         return bool(obj)

@@ -717,8 +717,11 @@ def release_changepoint(y: np.ndarray, lo: int, hi: int, free: np.ndarray, noise
     idx = np.arange(m)
 
     def cost(cands):  # ascending candidates: only the samples before the last of them are held
-        n = int(cands[-1])
-        held = np.minimum((seg[None, :n] - f[cands, None]) ** 2, cap[None, :n]) * (idx[None, :n] < cands[:, None])
+        first, n = int(cands[0]), int(cands[-1])
+        held = np.subtract(seg[:n], f[cands, None])  # in place from here: one array, not five
+        np.square(held, out=held)
+        np.minimum(held, cap[:n], out=held)
+        held[:, first:] *= idx[first:n] < cands[:, None]  # every candidate holds the samples before the first
         return held.sum(axis=1) + tail[cands]
 
     # every candidate, 64 at a time (a coarse grid refined around its best missed the narrow

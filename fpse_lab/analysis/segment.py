@@ -377,13 +377,24 @@ def _analytic_band(x: np.ndarray, keep_from: int, keep: int, fs: float, f_lo: fl
     x = x - median(x)  # what is left of the rest offset is a small step at the padded ends
     n = D * fast_length(-(-2 * x.size // D))
     X = np.fft.rfft(x, n) * _band_gain_of_rfft(n, fs, f_lo, f_hi)
-    Z = np.zeros(n, dtype=complex)
-    half = n // 2
-    Z[1:half] = 2 * X[1:half]
-    Z[half] = X[half]
-    z = np.fft.ifft(Z.reshape(D, n // D).sum(axis=0)) / D if D > 1 else np.fft.ifft(Z)
+    z = np.fft.ifft(_folded_analytic_spectrum(X, n, D)) / D
     a = keep_from // D
     return z[a: a + -(-keep // D)]
+
+
+def _folded_analytic_spectrum(X: np.ndarray, n: int, D: int) -> np.ndarray:
+    """The spectrum of every D-th sample of the analytic signal whose real part has the rfft
+    ``X`` (length n): the analytic spectrum (no DC, 2 X at the positive frequencies, X at n // 2,
+    zero at the negative ones) folded, the sum of its D rows of n / D bins in order. Only the
+    rows that hold the positive frequencies are made and added: the rest are zeros (adding
+    them changes no sum)."""
+    half = n // 2
+    width = n // D
+    rows = -(-(half + 1) // width)
+    Z = np.zeros(rows * width, dtype=complex)
+    Z[1:half] = 2 * X[1:half]
+    Z[half] = X[half]
+    return Z.reshape(rows, width).sum(axis=0) if rows > 1 else Z
 
 
 def bridge_short_holes(x: np.ndarray, longest: int = BRIDGE_MAX) -> tuple[np.ndarray, int, int]:

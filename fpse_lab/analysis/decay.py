@@ -24,6 +24,7 @@ Jacobian give the Cramer-Rao bound (crb.py).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -645,13 +646,23 @@ def _alternating_extrema(x: np.ndarray, period: float) -> np.ndarray:
     return np.array(out, dtype=int)
 
 
-def _refine_extrema(x: np.ndarray, idx: np.ndarray, half: int, noise_std: float):
-    """Vertex time and value of a quadratic fitted over +-half samples around each index, with
-    their noise variances (first-order propagation). Times are in samples."""
+@functools.lru_cache(maxsize=16)
+def _quadratic_window(half: int) -> tuple[np.ndarray, np.ndarray]:
+    """(U^T U)^-1 and the least-squares operator (U^T U)^-1 U^T of a quadratic over the samples
+    -half..half (U: columns 1, u, u^2): the same for every extremum of a record, made once per
+    window (read-only)."""
     u = np.arange(-half, half + 1, dtype=float)
     U = np.column_stack([np.ones_like(u), u, u**2])
     UtU_inv = np.linalg.inv(U.T @ U)
     P = UtU_inv @ U.T
+    UtU_inv.flags.writeable = P.flags.writeable = False
+    return UtU_inv, P
+
+
+def _refine_extrema(x: np.ndarray, idx: np.ndarray, half: int, noise_std: float):
+    """Vertex time and value of a quadratic fitted over +-half samples around each index, with
+    their noise variances (first-order propagation). Times are in samples."""
+    UtU_inv, P = _quadratic_window(half)
     idx = idx[(idx >= half) & (idx < x.size - half)]
     windows = x[idx[:, None] + np.arange(-half, half + 1)]
     c0, c1, c2 = P @ windows.T

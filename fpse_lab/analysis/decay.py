@@ -273,12 +273,15 @@ class StructuredFit:
 
     def amplitude(self, i: int) -> tuple[float, float, float]:
         """Amplitude, its stderr and phase (rad) at t = 0 of mode i (i = n_modes: the limit cycle)."""
-        j = self.structure.baseline_order + 1 + 2 * i
-        a, b = self.beta[j], self.beta[j + 1]
-        amp = math.hypot(a, b)
-        g = np.array([a, b]) / amp if amp > 0 else np.zeros(2)
-        var = float(g @ self.cov[j:j + 2, j:j + 2] @ g)
-        return amp, math.sqrt(max(var, 0.0)), math.atan2(b, a)
+        memo = self.__dict__.setdefault("_amplitudes", {})  # made once, as ``mode``: the main mode's choice asks often
+        if i not in memo:
+            j = self.structure.baseline_order + 1 + 2 * i
+            a, b = self.beta[j], self.beta[j + 1]
+            amp = math.hypot(a, b)
+            g = np.array([a, b]) / amp if amp > 0 else np.zeros(2)
+            var = float(g @ self.cov[j:j + 2, j:j + 2] @ g)
+            memo[i] = amp, math.sqrt(max(var, 0.0)), math.atan2(b, a)
+        return memo[i]
 
     def predict(self, t: np.ndarray) -> np.ndarray:
         return self.terms(t).basis() @ self.beta

@@ -24,6 +24,7 @@ Jacobian give the Cramer-Rao bound (crb.py).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -272,12 +273,15 @@ class StructuredFit:
 
     def amplitude(self, i: int) -> tuple[float, float, float]:
         """Amplitude, its stderr and phase (rad) at t = 0 of mode i (i = n_modes: the limit cycle)."""
-        j = self.structure.baseline_order + 1 + 2 * i
-        a, b = self.beta[j], self.beta[j + 1]
-        amp = math.hypot(a, b)
-        g = np.array([a, b]) / amp if amp > 0 else np.zeros(2)
-        var = float(g @ self.cov[j:j + 2, j:j + 2] @ g)
-        return amp, math.sqrt(max(var, 0.0)), math.atan2(b, a)
+        memo = self.__dict__.setdefault("_amplitudes", {})  # made once, as ``mode``: the main mode's choice asks often
+        if i not in memo:
+            j = self.structure.baseline_order + 1 + 2 * i
+            a, b = self.beta[j], self.beta[j + 1]
+            amp = math.hypot(a, b)
+            g = np.array([a, b]) / amp if amp > 0 else np.zeros(2)
+            var = float(g @ self.cov[j:j + 2, j:j + 2] @ g)
+            memo[i] = amp, math.sqrt(max(var, 0.0)), math.atan2(b, a)
+        return memo[i]
 
     def predict(self, t: np.ndarray) -> np.ndarray:
         return self.terms(t).basis() @ self.beta
@@ -645,13 +649,23 @@ def _alternating_extrema(x: np.ndarray, period: float) -> np.ndarray:
     return np.array(out, dtype=int)
 
 
-def _refine_extrema(x: np.ndarray, idx: np.ndarray, half: int, noise_std: float):
-    """Vertex time and value of a quadratic fitted over +-half samples around each index, with
-    their noise variances (first-order propagation). Times are in samples."""
+@functools.lru_cache(maxsize=16)
+def _quadratic_window(half: int) -> tuple[np.ndarray, np.ndarray]:
+    """(U^T U)^-1 and the least-squares operator (U^T U)^-1 U^T of a quadratic over the samples
+    -half..half (U: columns 1, u, u^2): the same for every extremum of a record, made once per
+    window (read-only)."""
     u = np.arange(-half, half + 1, dtype=float)
     U = np.column_stack([np.ones_like(u), u, u**2])
     UtU_inv = np.linalg.inv(U.T @ U)
     P = UtU_inv @ U.T
+    UtU_inv.flags.writeable = P.flags.writeable = False
+    return UtU_inv, P
+
+
+def _refine_extrema(x: np.ndarray, idx: np.ndarray, half: int, noise_std: float):
+    """Vertex time and value of a quadratic fitted over +-half samples around each index, with
+    their noise variances (first-order propagation). Times are in samples."""
+    UtU_inv, P = _quadratic_window(half)
     idx = idx[(idx >= half) & (idx < x.size - half)]
     windows = x[idx[:, None] + np.arange(-half, half + 1)]
     c0, c1, c2 = P @ windows.T

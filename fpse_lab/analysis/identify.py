@@ -40,7 +40,7 @@ import numpy as np
 
 from fpse_lab import __version__
 from fpse_lab.analysis.channel import Channel
-from fpse_lab.analysis.dsp import chi2_sf, detrended
+from fpse_lab.analysis.dsp import chi2_sf, detrended, median
 from fpse_lab.analysis.decay import fit_damped_sinusoids
 from fpse_lab.analysis.hold import held_release
 from fpse_lab.analysis.methods import (
@@ -531,7 +531,7 @@ def _read_segment(ch: Channel, start: int, stop: int, f_hint_hz: float, skip: in
     moved = None
     if noise > 0 and head.size > 2 * HOLD_HEAD and not np.isnan(head).any():
         # the hold's own spread where the noise is coloured (a white-noise std reads it low)
-        spread = 1.4826 * float(np.median(np.abs(head - np.median(head))))
+        spread = 1.4826 * median(np.abs(head - median(head)))
         moved = _hold_end(y, 0, starts[0], HOLD_HEAD, max(noise / math.sqrt(q), spread))
     if moved is not None:
         starts.append(moved)
@@ -566,7 +566,7 @@ def _loud_part(x: np.ndarray, shortest: int) -> np.ndarray:
     u = 2 * math.pi * k * np.arange(tail.size) / pad
     C = np.column_stack([np.ones(tail.size), np.cos(u), np.sin(u)])
     rest = tail - C @ np.linalg.lstsq(C, tail, rcond=None)[0]
-    scale = 1.4826 * float(np.median(np.abs(rest - np.median(rest))))
+    scale = 1.4826 * median(np.abs(rest - median(rest)))
     loud = np.flatnonzero(np.abs(x) > LOUD * scale)
     end = int(loud[-1]) + 1 if loud.size else x.size
     return x[:max(end, shortest)]
@@ -768,7 +768,7 @@ def _hold_end(y: np.ndarray, lo: int, hi: int, head: int, noise: float) -> int |
     they are a hold (level within that); None if they are not, or it never leaves."""
     if hi - lo <= 2 * head or not noise > 0:
         return None
-    level = float(np.median(y[lo:lo + head]))
+    level = median(y[lo:lo + head])
     if np.any(np.abs(y[lo:lo + head] - level) > 5 * noise):
         return None  # not a hold: moving from the start
     away = np.flatnonzero(np.abs(y[lo:hi] - level) > 5 * noise)

@@ -170,7 +170,7 @@ def decimate(channel: Channel, f_hi: float, chunk: int = 1 << 18) -> Decimated:
             st.short = (f, P[0])
     if size == 0:
         raise NotIdentifiable("record too short for an envelope")
-    sigma = float(np.median(st.noise)) * math.sqrt(q) if st.noise else math.nan
+    sigma = median(np.asarray(st.noise)) * math.sqrt(q) if st.noise else math.nan
     f, P = st.spectrum_f, st.spectrum_sum / st.spectrum_n if st.spectrum_n else None
     if P is None:
         f, P = st.short if st.short is not None else (np.zeros(1), np.zeros(1))
@@ -246,7 +246,7 @@ def _periodograms(blocks: np.ndarray, fs: float) -> tuple[list[float], np.ndarra
     band = (f >= fs / 4) & (f < 0.49 * fs)
     if band.sum() < 4:
         return [math.nan] * blocks.shape[0], f, P
-    return list(np.sqrt(np.median(P[:, band], axis=1) / math.log(2))), f, P
+    return list(np.sqrt(median(P[:, band], axis=1) / math.log(2))), f, P
 
 
 def channel_envelope(channel: Channel, *, band_hz: tuple[float, float] = (0.3, 150.0),
@@ -377,13 +377,24 @@ def _analytic_band(x: np.ndarray, keep_from: int, keep: int, fs: float, f_lo: fl
     x = x - median(x)  # what is left of the rest offset is a small step at the padded ends
     n = D * fast_length(-(-2 * x.size // D))
     X = np.fft.rfft(x, n) * _band_gain_of_rfft(n, fs, f_lo, f_hi)
-    Z = np.zeros(n, dtype=complex)
-    half = n // 2
-    Z[1:half] = 2 * X[1:half]
-    Z[half] = X[half]
-    z = np.fft.ifft(Z.reshape(D, n // D).sum(axis=0)) / D if D > 1 else np.fft.ifft(Z)
+    z = np.fft.ifft(_folded_analytic_spectrum(X, n, D)) / D
     a = keep_from // D
     return z[a: a + -(-keep // D)]
+
+
+def _folded_analytic_spectrum(X: np.ndarray, n: int, D: int) -> np.ndarray:
+    """The spectrum of every D-th sample of the analytic signal whose real part has the rfft
+    ``X`` (length n): the analytic spectrum (no DC, 2 X at the positive frequencies, X at n // 2,
+    zero at the negative ones) folded, the sum of its D rows of n / D bins in order. Only the
+    rows that hold the positive frequencies are made and added: the rest are zeros (adding
+    them changes no sum)."""
+    half = n // 2
+    width = n // D
+    rows = -(-(half + 1) // width)
+    Z = np.zeros(rows * width, dtype=complex)
+    Z[1:half] = 2 * X[1:half]
+    Z[half] = X[half]
+    return Z.reshape(rows, width).sum(axis=0) if rows > 1 else Z
 
 
 def bridge_short_holes(x: np.ndarray, longest: int = BRIDGE_MAX) -> tuple[np.ndarray, int, int]:
@@ -677,7 +688,7 @@ def release_index(y: np.ndarray, around: int, period: float, noise: float) -> in
     """
     lo = max(0, int(around - period))
     hi = min(y.size, int(around + period) + 1)
-    dev = np.abs(y[lo:hi] - np.median(y))
+    dev = np.abs(y[lo:hi] - median(y))
     top = dev.max()
     eps = min(max(0.02, 5 * noise / top), 0.25)  # at low SNR at most a quarter: the swing leaves it
     first = int(np.argmax(dev >= top * (1 - eps)))
@@ -717,8 +728,11 @@ def release_changepoint(y: np.ndarray, lo: int, hi: int, free: np.ndarray, noise
     idx = np.arange(m)
 
     def cost(cands):  # ascending candidates: only the samples before the last of them are held
-        n = int(cands[-1])
-        held = np.minimum((seg[None, :n] - f[cands, None]) ** 2, cap[None, :n]) * (idx[None, :n] < cands[:, None])
+        first, n = int(cands[0]), int(cands[-1])
+        held = np.subtract(seg[:n], f[cands, None])  # in place from here: one array, not five
+        np.square(held, out=held)
+        np.minimum(held, cap[:n], out=held)
+        held[:, first:] *= idx[first:n] < cands[:, None]  # every candidate holds the samples before the first
         return held.sum(axis=1) + tail[cands]
 
     # every candidate, 64 at a time (a coarse grid refined around its best missed the narrow

@@ -90,7 +90,8 @@ def held_release(y: np.ndarray, r0: int, fit, block: int, fs: float, lo: int, hi
     hold_p = chi2_sf(float(ew[:r] @ ew[:r]) / s2, r) if r else 1.0
     if hold_p < HOLD_ALPHA:
         return None
-    at0 = float(np.sum(residuals(x, X, m, r0 - lo, noise) ** 2))
+    here = np.flatnonzero(idx == r0 - lo)
+    at0 = float(costs[here[0]]) if here.size else float(np.sum(residuals(x, X, m, r0 - lo, noise) ** 2))
     return HeldRelease(lo + r, r, hold_p, (at0 - float(costs[i])) / s2)
 
 
@@ -111,7 +112,10 @@ def residuals(x: np.ndarray, X: np.ndarray, m: int, r: int, noise=None) -> np.nd
         Z, d = whiten(Z[:, :m], noise), whiten(d, noise)
     else:
         Z = Z[:, :m]
-    beta = np.linalg.lstsq(Z, d, rcond=None)[0]
+    try:  # a few columns: the normal equations
+        beta = np.linalg.solve(Z.T @ Z, Z.T @ d)
+    except np.linalg.LinAlgError:
+        beta = np.linalg.lstsq(Z, d, rcond=None)[0]
     return d - Z @ beta
 
 

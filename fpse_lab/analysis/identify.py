@@ -734,8 +734,9 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
 def _held(y: np.ndarray, good: np.ndarray, at: int, dm, period: float, fs: float, model_from):
     """The release ``at`` (the change point's) moved to where the held model fits best
     (``hold.held_release``, within HOLD_REACH periods, on the window from there to HOLD_WINDOW
-    periods after), the model refitted from there, and again until it stays (RELEASE_PASSES
-    at most). Unchanged where the window holds no hold or a NaN."""
+    periods after), the model refitted from there, and again until it moves by less than
+    RELEASE_TOLERANCE of a period (RELEASE_PASSES at most). Unchanged where the window holds
+    no hold or a NaN."""
     reach = int(max(4, HOLD_REACH * period))
     for _ in range(RELEASE_PASSES):
         lo, hi = max(0, at - reach - 1), int(min(y.size, at + reach + HOLD_WINDOW * period))
@@ -748,7 +749,10 @@ def _held(y: np.ndarray, good: np.ndarray, at: int, dm, period: float, fs: float
         refit = model_from(held.index, dm, refit=True) or model_from(held.index, dm.fit)
         if refit is None:
             break
+        moved = abs(held.index - at)
         dm, at = refit, held.index
+        if moved <= RELEASE_TOLERANCE * period:
+            break  # as the change point: looked for again only where it moved by more
     return dm, at
 
 

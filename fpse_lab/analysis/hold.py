@@ -53,7 +53,8 @@ def held_release(y: np.ndarray, r0: int, fit, block: int, fs: float, lo: int, hi
     """The release in [r0 - reach, r0 + reach] (inside ``y[lo:hi]``, samples at rate ``fs``)
     where the held model (module docstring) of ``fit``'s rates fits ``y[lo:hi]`` best. ``fit``
     is the decay's model of the samples from ``r0`` on (``DecayModel.raw_fit``: t = 0 at the
-    centre of its first block of ``block`` samples). None if the samples before it are no hold."""
+    centre of its first block of ``block`` samples). None if the samples before it are no hold,
+    or no candidate has a finite cost."""
     st = fit.structure
     k = st.n_modes
     if k < 1 or not lo < r0 < hi:
@@ -63,7 +64,8 @@ def held_release(y: np.ndarray, r0: int, fit, block: int, fs: float, lo: int, hi
     nb = st.baseline_order + 1
     if nb > 1:
         x = x - legendre_basis(t, st.baseline_order, fit.t_range)[:, 1:] @ fit.beta[1:nb]
-    E = np.exp(t[:, None] * (-fit.theta[0:2 * k:2] + 1j * fit.theta[1:2 * k:2]))
+    with np.errstate(over="ignore", invalid="ignore"):  # a fast mode extrapolated far back overflows
+        E = np.exp(t[:, None] * (-fit.theta[0:2 * k:2] + 1j * fit.theta[1:2 * k:2]))
     columns = [np.ones(t.size), *E.real.T, *E.imag.T]  # the held model's linear columns
     if st.sustained:  # the limit cycle: fixed, a column whose coefficient is 1
         j, w = nb + 2 * k, fit.theta[2 * k]
@@ -84,6 +86,8 @@ def held_release(y: np.ndarray, r0: int, fit, block: int, fs: float, lo: int, hi
         idx = np.arange(first, last + 1) - lo
         costs = profile(x, X, m, idx, noise)
         i = int(np.argmin(costs))
+    if not np.isfinite(costs[i]):
+        return None
     r = int(idx[i])
     ew = residuals(x, X, m, r, noise)
     s2 = float(ew @ ew) / max(x.size - m, 1)
@@ -112,10 +116,7 @@ def residuals(x: np.ndarray, X: np.ndarray, m: int, r: int, noise=None) -> np.nd
         Z, d = whiten(Z[:, :m], noise), whiten(d, noise)
     else:
         Z = Z[:, :m]
-    try:  # a few columns: the normal equations
-        beta = np.linalg.solve(Z.T @ Z, Z.T @ d)
-    except np.linalg.LinAlgError:
-        beta = np.linalg.lstsq(Z, d, rcond=None)[0]
+    beta = np.linalg.pinv(Z.T @ Z, hermitian=True) @ (Z.T @ d)  # a few columns: the normal equations
     return d - Z @ beta
 
 
@@ -127,6 +128,11 @@ def profile(x: np.ndarray, X: np.ndarray, m: int, idx: np.ndarray, noise) -> np.
     constant's times the held row, after them the whitened moving design's. Their Gram matrices
     are prefix and suffix sums. Rows of ``idx`` must be >= p (the filter's stationary start
     then lies in the hold)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _profile(x, X, m, idx, noise)
+
+
+def _profile(x, X, m, idx, noise):
     phi = np.asarray(noise.coefficients, dtype=float)
     p = phi.size
     n, q = X.shape
@@ -158,5 +164,10 @@ def profile(x: np.ndarray, X: np.ndarray, m: int, idx: np.ndarray, noise) -> np.
     if q > m:
         Gzd = Gzd - G[:, :m, m]
         Gdd = Gdd - 2 * G[:, m, q] + G[:, m, m]
-    beta = np.linalg.solve(Gzz, Gzd[:, :, None])[:, :, 0]
-    return Gdd - np.einsum("ci,ci->c", Gzd, beta)
+    # the pseudo-inverse: a column may vanish (a mode at zero frequency has no sine); a
+    # candidate where a fast mode extrapolated back overflows costs infinitely much
+    ok = np.isfinite(Gzz).all(axis=(1, 2)) & np.isfinite(Gzd).all(axis=1) & np.isfinite(Gdd)
+    cost = np.full(idx.size, np.inf)
+    beta = (np.linalg.pinv(Gzz[ok], hermitian=True) @ Gzd[ok][:, :, None])[:, :, 0]
+    cost[ok] = Gdd[ok] - np.einsum("ci,ci->c", Gzd[ok], beta)
+    return cost

@@ -53,13 +53,12 @@ from fpse_lab.analysis.segment import (
     BRIDGE_MAX, ON, Segment, block_gain, block_means, find_segments, read_block_means, release_changepoint,
     release_index,
 )
-from fpse_lab.analysis.spectrum import noise_std, spectral_peak
+from fpse_lab.analysis.spectrum import loud_part, noise_std, spectral_peak
 from fpse_lab.analysis.threads import small_blas
 
 LENGTH_UNITS = {"m", "mm", "um", "µm", "μm", "in", "mil"}
 MAX_WINDOW_PERIODS = 50  # of a limit cycle or growth, read for its amplitude and frequency
 ENVELOPE_BAND_HZ = (0.3, 150.0)  # frequencies the segmentation looks for
-LOUD = 5.0  # a decay's loud part: above this many robust noise std
 MIN_SAMPLES = 16
 MAX_DECAY_TIME_CONSTANTS = 10  # of the envelope: how long a decay record is read at most ...
 MAX_DECAY_PERIODS = 60  # ... or this many periods, whichever is longer
@@ -521,8 +520,8 @@ def _read_segment(ch: Channel, start: int, stop: int, f_hint_hz: float, skip: in
     first ``skip`` (a hold before a release is a step that would pull the peak down), or the
     envelope's ``f_hint_hz`` if that is higher. Where the samples start on a hold that ends
     before ``skip`` (the envelope's segment may start after the first swing of a heavily damped
-    decay, whose frequency it then misses), also the peak after the hold (``noise``: the raw
-    samples' white-noise std), if higher. Returns (y, block, frequency)."""
+    decay, whose frequency it then misses), the peak after the hold instead, unless its loud
+    part is shorter (``noise``: the raw samples' white-noise std). Returns (y, block, frequency)."""
     fs = float(ch.sample_rate_hz)
     q = max(1, int(fs // (20 * ENVELOPE_BAND_HZ[1])))
     y = read_block_means(ch, start, stop, q)
@@ -539,37 +538,21 @@ def _read_segment(ch: Channel, start: int, stop: int, f_hint_hz: float, skip: in
     # the peak on block means at 8 per period of 25 Hz or of four times the hint (a heavily damped
     # decay's envelope is mostly its hold's step, and its frequency low)
     k = max(1, int(fs / q // (8 * max(25.0, 4 * f_hint_hz))))
+    loudest = None  # (loud samples, peak): the start whose loud part is longest, the latest (the hold's end) on ties
     for i in starts:
         rest = y[i:]
         clean = rest[~np.isnan(rest)]
         if clean.size < 16 * k:
             continue
-        x = _loud_part(detrended(block_means(clean, k)), 16)
+        x = loud_part(detrended(block_means(clean, k)), 16)
         try:
             peak = spectral_peak(x, fs / q / k, 1.0, min_hz=max(ENVELOPE_BAND_HZ[0], fs / q / x.size / k * 2),
                                  stderr=False)
-            f = max(f, peak.freq_hz)
         except NotIdentifiable:
-            pass
-    return y, q, f
-
-
-def _loud_part(x: np.ndarray, shortest: int) -> np.ndarray:
-    """x up to its last sample more than LOUD x the noise's robust std in its last quarter, at
-    least ``shortest`` samples: a heavily damped decay is above the noise for a period or two
-    of a record of seconds, and over the whole record its broad spectral peak is barely above
-    the noise's. The quarter's strongest sinusoid (at its periodogram peak) is no noise: a
-    limit cycle that follows the decay keeps the whole record loud."""
-    tail = x[-max(4, x.size // 4):]
-    pad = 8 * tail.size  # the peak to an eighth of a bin: the sinusoid is removed, not leaked
-    k = int(np.argmax(np.abs(np.fft.rfft(tail - tail.mean(), pad))[1:])) + 1
-    u = 2 * math.pi * k * np.arange(tail.size) / pad
-    C = np.column_stack([np.ones(tail.size), np.cos(u), np.sin(u)])
-    rest = tail - C @ np.linalg.lstsq(C, tail, rcond=None)[0]
-    scale = 1.4826 * median(np.abs(rest - median(rest)))
-    loud = np.flatnonzero(np.abs(x) > LOUD * scale)
-    end = int(loud[-1]) + 1 if loud.size else x.size
-    return x[:max(end, shortest)]
+            continue
+        if loudest is None or x.size >= loudest[0]:
+            loudest = (x.size, peak.freq_hz)
+    return y, q, (f if loudest is None else max(f, loudest[1]))
 
 
 def _pluck_near(events: list, ch: Channel, lo: int, hi: int) -> int | None:
@@ -742,7 +725,10 @@ def _held(y: np.ndarray, good: np.ndarray, at: int, dm, period: float, fs: float
         lo, hi = max(0, at - reach - 1), int(min(y.size, at + reach + HOLD_WINDOW * period))
         if dm.fit is None or not good[lo:hi].all():
             break
-        held = held_release(y, at, dm.raw_fit, dm.block, fs, lo, hi, reach)
+        try:
+            held = held_release(y, at, dm.raw_fit, dm.block, fs, lo, hi, reach)
+        except np.linalg.LinAlgError:  # a model too far from a hold to profile: the change point's
+            held = None
         if held is None or held.index == at:
             break
         # the model refitted from there, or selected again if the refit fails

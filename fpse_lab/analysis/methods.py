@@ -70,7 +70,7 @@ from fpse_lab.analysis.modal import ModeEstimate, NotIdentifiable
 from fpse_lab.analysis.noise import NoiseModel, fit_ar, white, whiten
 from fpse_lab.analysis.segment import block_gain, block_means
 from fpse_lab.analysis.spectrum import (
-    HalfPower, Peak, Pencil, PencilMode, half_power, matrix_pencil, noise_std, spectral_peak,
+    HalfPower, Peak, Pencil, PencilMode, half_power, loud_part, matrix_pencil, noise_std, spectral_peak,
 )
 
 METHODS = ("least_squares", "log_decrement", "hilbert", "half_power", "matrix_pencil")
@@ -243,10 +243,13 @@ NOT_RUN = "not run: least squares held (the other methods run on the best-determ
 
 def refit_model(dm: DecayModel, x: np.ndarray) -> DecayModel:
     """``dm``'s model fitted again to ``x``, another record of the same decay at the same rate
-    (the release found again): the same block averaging, spectral peak region, structure and
-    noise model; no selection. Its ``fit`` is None (and ``error`` says why) if it fails."""
-    k, fs, peak, region = dm.block, dm.sample_rate_hz, dm.peak, dm.peak_region_hz
+    (the release found again): the same block averaging, structure and noise model, the
+    spectral peak and its region of ``x`` (the first model's record may start after a heavily
+    damped decay is over, its peak a noise bin); no selection. Its ``fit`` is None (and
+    ``error`` says why) if it fails."""
+    k, fs = dm.block, dm.sample_rate_hz
     y = block_means(np.asarray(x, dtype=float), k)
+    peak, region = _peak(y, fs, dm.noise_guess, stderr=False)
     t = np.arange(y.size) / fs
     start = dm.fit
     # two steps from the model of the same decay on a slightly shorter record: its minimum,
@@ -363,8 +366,14 @@ def averaging_block(sample_rate_hz: float, frequency_hz: float) -> int:
 def _peak(y: np.ndarray, fs: float, noise: float, stderr: bool = True) -> tuple[Peak, tuple[float, float]]:
     """The spectral peak (above one cycle in the record) and its region of the record less its
     straight line: a drift's spectrum is strongest at the lowest bins, and a heavily damped
-    decay's peak is low and broad."""
+    decay's peak is low and broad. Of the record's loud part (``spectrum.loud_part``) where
+    that is under a quarter of it: a heavily damped decay at low SNR is above the noise for a
+    period or less of a record of seconds, whose periodogram is then the noise's, its highest
+    bin a noise bin anywhere (a peak region of 44-48 Hz for a decay at 21 Hz)."""
     d = detrended(y)
+    loud = loud_part(d, max(16, y.size // 64))
+    if loud.size < d.size // 4:
+        d = detrended(loud)
     peak = spectral_peak(d, fs, noise, min_hz=fs / y.size, stderr=stderr)
     return peak, peak_region(d, fs, peak)
 

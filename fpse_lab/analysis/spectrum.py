@@ -36,6 +36,8 @@ from fpse_lab.analysis.dsp import analytic_signal  # noqa: F401  (re-exported: s
 from fpse_lab.analysis.dsp import median
 from fpse_lab.analysis.modal import ModeEstimate, NotIdentifiable
 
+LOUD = 5.0  # a decay's loud part: above this many robust noise std
+
 
 def noise_std(x: np.ndarray, signal_hz: float = 0.0, sample_rate_hz: float = 1.0) -> float:
     """White-noise standard deviation of ``x`` from the periodogram above max(fs/4, 3 signal_hz)."""
@@ -65,6 +67,24 @@ class Peak:
     freq_hz: float
     stderr_hz: float
     resolution_hz: float  # one DFT bin of the record
+
+
+def loud_part(x: np.ndarray, shortest: int) -> np.ndarray:
+    """x up to its last sample more than LOUD x the noise's robust std in its last quarter, at
+    least ``shortest`` samples: a heavily damped decay is above the noise for a period or two
+    of a record of seconds, and over the whole record its broad spectral peak is barely above
+    the noise's. The quarter's strongest sinusoid (at its periodogram peak) is no noise: a
+    limit cycle that follows the decay keeps the whole record loud."""
+    tail = x[-max(4, x.size // 4):]
+    pad = 8 * tail.size  # the peak to an eighth of a bin: the sinusoid is removed, not leaked
+    k = int(np.argmax(np.abs(np.fft.rfft(tail - tail.mean(), pad))[1:])) + 1
+    u = 2 * math.pi * k * np.arange(tail.size) / pad
+    C = np.column_stack([np.ones(tail.size), np.cos(u), np.sin(u)])
+    rest = tail - C @ np.linalg.lstsq(C, tail, rcond=None)[0]
+    scale = 1.4826 * median(np.abs(rest - median(rest)))
+    loud = np.flatnonzero(np.abs(x) > LOUD * scale)
+    end = int(loud[-1]) + 1 if loud.size else x.size
+    return x[:max(end, shortest)]
 
 
 def spectral_peak(x: np.ndarray, sample_rate_hz: float, noise: float, min_hz: float = 0.0,

@@ -96,3 +96,37 @@ def test_release_of_a_grid_trial_the_change_point_put_early():
     assert out["discarded"] == 0
     assert abs(out["zeta"] - 0.5) < 3 * out["zeta_se"]
     assert abs(out["fn"] - 24.0) < 3 * out["fn_se"]
+
+
+def test_a_fast_mode_extrapolated_back_does_not_break_the_profile():
+    """A model with a mode that is over in a millisecond (the selection's answer to a
+    release transient: sigma 16,000 /s, an amplitude of 1e108 at t = 0) overflows when
+    extrapolated to candidates before its start: those cost infinitely much, and the others
+    are still profiled (before: 'Singular matrix', then 'Eigenvalues did not converge', and a
+    simulated run's channel was not identified)."""
+    from dataclasses import replace
+
+    rng = np.random.default_rng(11)
+    y, rates = _plucked(rng)
+    fit = _model_from(y, 303, rates)
+    fast = replace(fit, structure=Structure(0, 2, False), theta=np.r_[fit.theta, 16000.0, 60.0],
+                   beta=np.r_[fit.beta, 1e108, 1e108])
+    held = held_release(y, 303, fast, 1, FS, 100, 450, 200)
+    assert held is None or 100 < held.index < 450
+
+
+def test_heavy_decay_at_20_db_peak_region_from_its_loud_part():
+    """Trial 0 of the accuracy grid's cell zeta 0.5, 24 Hz, 20 dB, white (the pluck event): the
+    release was found exactly, but over the 2 s record the periodogram's highest bin was a noise
+    bin and the peak region 44-48 Hz, so least squares' f_d of 19.3 Hz (the truth 20.8) was
+    "outside the spectral peak" and the decay refused. The region is now that of the record's
+    loud part, and of the record from the release (not the first model's, from after the
+    decay was over)."""
+    from accuracy_bench import trial
+
+    cell = dict(zeta=0.5, fn=24.0, snr=20, noise="white", drift=0.0, lc=0.0)
+    bench, rec = trial(cell, 0)
+    out = bench.run_fpse(rec, with_event=True)
+    assert "failed" not in out, out
+    assert abs(out["zeta"] - 0.5) < 3 * out["zeta_se"]
+    assert abs(out["fn"] - 24.0) < 3 * out["fn_se"]

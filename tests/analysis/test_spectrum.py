@@ -86,5 +86,5 @@ def test_peak_lies_within_half_a_bin_of_the_strongest(x):
         return
     X = np.abs(np.fft.rfft(x - x.mean()))
     k = 1 + int(np.argmax(X[1:X.size - 1]))
-    assert abs(peak.freq_hz / peak.resolution_hz - k) <= 0.5
+    assert abs(peak.freq_hz / peak.resolution_hz - k) <= 0.5 + 1e-9
     assert 0 < peak.freq_hz <= 100.0

@@ -40,8 +40,8 @@ NEAR = 8  # the candidates first evaluated: within an eighth of the reach of the
 @dataclass(frozen=True)
 class HeldRelease:
     """The release ``index`` (a sample of the record: the first that moves), the held samples
-    in the window before it and their chi-square test's p, and the profile cost's drop from the
-    first release's (whitened, in units of the noise's innovation variance)."""
+    in the window before it and their chi-square test's p, and the profile cost's drop from the first release's (whitened, in units
+    of the noise's innovation variance)."""
 
     index: int
     n_held: int

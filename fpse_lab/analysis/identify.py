@@ -67,6 +67,7 @@ RELEASE_TOLERANCE = 0.01  # of a period: where the release stops being looked fo
 HOLD_REACH = 0.5  # of a period: how far the held model may move the change point's release
 HOLD_WINDOW = 3.0  # periods after the release the held model is fitted on
 HOLD_HEAD = 16  # samples a hold lasts at least (``_hold_end``)
+HOLD_NOISE = 1.5  # of the innovations' std: how much worse the model from a moved release may fit (``_as_good``)
 
 
 class TooShort(NotIdentifiable):
@@ -733,13 +734,21 @@ def _held(y: np.ndarray, good: np.ndarray, at: int, dm, period: float, fs: float
             break
         # the model refitted from there, or selected again if the refit fails
         refit = model_from(held.index, dm, refit=True) or model_from(held.index, dm.fit)
-        if refit is None:
-            break
+        if refit is None or not _as_good(refit.fit, dm.fit):
+            break  # the model from there explains its record worse: the hold's premise fails (a jump)
         moved = abs(held.index - at)
         dm, at = refit, held.index
         if moved <= RELEASE_TOLERANCE * period:
             break  # as the change point: looked for again only where it moved by more
     return dm, at
+
+
+def _as_good(fit, before) -> bool:
+    """Whether ``fit`` (the model from a moved release) leaves innovations no larger than
+    HOLD_NOISE times those of ``before`` (the model from where it was): a release moved into
+    samples the decay does not explain (a step before it, where the premise of a hold, a
+    continuous position, fails) makes them larger."""
+    return fit.noise.innovation_std <= HOLD_NOISE * before.noise.innovation_std
 
 
 def _after_the_hold(y: np.ndarray, lo: int, hi: int, period: float, noise: float) -> int:

@@ -151,8 +151,9 @@ def _lsq_model(d):
     """(t0, parameter vector, primary mode) of the least-squares fit, or None."""
     lsq = d.methods.get("least_squares")
     data = lsq.data if lsq and not lsq.error else {}
-    if not data.get("modes") or data.get("t0_s") is None:
-        return None
+    keys = ("amplitude", "phase_rad", "sigma_per_s", "omega_rad_s")
+    if not data.get("modes") or data.get("t0_s") is None or any(m.get(k) is None for m in data["modes"] for k in keys):
+        return None  # a mode the fit could not give finite numbers for (null in the JSON): no curve
     modes = [DampedSinusoid(m["amplitude"], m["phase_rad"], m["sigma_per_s"], m["omega_rad_s"]) for m in data["modes"]]
     target = 2 * math.pi * (d.fd_hz or 0.0)
     primary = min(modes, key=lambda m: abs(m.omega_rad_s - target))

@@ -130,3 +130,24 @@ def test_heavy_decay_at_20_db_peak_region_from_its_loud_part():
     assert "failed" not in out, out
     assert abs(out["zeta"] - 0.5) < 3 * out["zeta_se"]
     assert abs(out["fn"] - 24.0) < 3 * out["fn_se"]
+
+
+def test_a_decay_that_starts_with_a_jump_keeps_its_release():
+    """A record whose position jumps at the release (the app tests' synthetic sweep: rest, then
+    a decay from 2 mm at once; no piston does that, but a glitch or a synthetic file may): the
+    held model cannot hold that level, its best release lies before the jump where the decay
+    extrapolated back crosses the rest level, and the model from there fits its record far worse.
+    The change point's release (the jump) stands (before: 8-24 samples early, three modes,
+    zeta 0.152 for 0.180)."""
+    from fpse_lab.analysis.channel import ArrayChannel
+    from fpse_lab.analysis.identify import identify
+
+    fs, zeta, fn = 500.0, 0.18, 5.6
+    wn = 2 * math.pi * fn
+    s, wd = zeta * wn, wn * math.sqrt(1 - zeta**2)
+    u = np.arange(600) / fs
+    x = np.concatenate([np.zeros(400), 2e-3 * np.exp(-s * u) * (np.cos(wd * u) + s / wd * np.sin(wd * u))])
+    x += 5e-6 * np.random.default_rng(5).standard_normal(x.size)
+    d = identify({"x_p": ArrayChannel("x_p", "m", fs, x)})["channels"]["x_p"]["decay"]
+    assert d["release"]["index"] == 400
+    assert abs(d["zeta"] - zeta) < 3 * d["zeta_stderr"]

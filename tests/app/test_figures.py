@@ -94,3 +94,19 @@ def test_cli_plot_pdf_has_a_page_per_decay(sweep_result, tmp_path, capsys):
 
     pages = report_figures(sweep_result, per_decay=True)
     assert len(pages) == len(STEPS_C) * PLUCKS and all(len(p.subfigs) == 1 for p in pages)
+
+
+def test_a_mode_with_null_numbers_draws_no_model_curve():
+    """A least-squares mode whose amplitude the fit could not make finite is null in the JSON;
+    the report then draws no model curve for that decay (it crashed building one: "must be
+    real number, not NoneType")."""
+    from types import SimpleNamespace
+
+    from fpse_lab.plots.identify import _lsq_model
+
+    mode = {"amplitude": None, "phase_rad": 0.1, "sigma_per_s": 3.0, "omega_rad_s": 35.0}
+    lsq = SimpleNamespace(error=None, data={"modes": [mode], "t0_s": 1.0, "offset": 0.0})
+    d = SimpleNamespace(methods={"least_squares": lsq}, fd_hz=5.6)
+    assert _lsq_model(d) is None
+    mode["amplitude"] = 1e-3
+    assert _lsq_model(d) is not None

@@ -67,6 +67,7 @@ RELEASE_TOLERANCE = 0.01  # of a period: where the release stops being looked fo
 HOLD_REACH = 0.5  # of a period: how far the held model may move the change point's release
 HOLD_WINDOW = 3.0  # periods after the release the held model is fitted on
 HOLD_HEAD = 16  # samples a hold lasts at least (``_hold_end``)
+HOLD_GAIN = 3.84  # the held model's likelihood ratio for a move: its 5 % point for one parameter
 HOLD_NOISE = 1.5  # of the innovations' std: how much worse the model from a moved release may fit (``_as_good``)
 
 
@@ -718,7 +719,8 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
 def _held(y: np.ndarray, good: np.ndarray, at: int, dm, period: float, fs: float, model_from):
     """The release ``at`` (the change point's) moved to where the held model fits best
     (``hold.held_release``, within HOLD_REACH periods, on the window from there to HOLD_WINDOW
-    periods after), the model refitted from there, and again until it moves by less than
+    periods after) if it fits significantly better there (its likelihood ratio, the profile
+    cost's drop in noise variances, above HOLD_GAIN), the model refitted from there, and again until it moves by less than
     RELEASE_TOLERANCE of a period (RELEASE_PASSES at most). Unchanged where the window holds
     no hold or a NaN."""
     reach = int(max(4, HOLD_REACH * period))
@@ -730,7 +732,7 @@ def _held(y: np.ndarray, good: np.ndarray, at: int, dm, period: float, fs: float
             held = held_release(y, at, dm.raw_fit, dm.block, fs, lo, hi, reach)
         except np.linalg.LinAlgError:  # a model too far from a hold to profile: the change point's
             held = None
-        if held is None or held.index == at:
+        if held is None or held.index == at or held.gain < HOLD_GAIN:
             break
         # the model refitted from there, or selected again if the refit fails
         refit = model_from(held.index, dm, refit=True) or model_from(held.index, dm.fit)

@@ -19,8 +19,9 @@ decay's start and a release a sample or two early puts them into the fit (at zet
 The cost is not smooth in a continuous release: each sample that joins the hold adds a kink of
 the size of its noise, so a local search from a wrong start stays there; the profile over whole
 samples does not, and every candidate is evaluated (``profile``: all of them from one set of
-prefix and suffix sums, exact under the AR noise model). ``held_release`` returns None when the samples before the best release do
-not fit a frozen level (a hand moving the piston, a pluck of a piston still swinging).
+prefix and suffix sums, exact under the AR noise model). ``held_release`` returns None when
+the samples before the best release do not fit a frozen level (a hand moving the piston, a
+pluck of a piston still swinging).
 """
 
 from __future__ import annotations
@@ -40,8 +41,9 @@ NEAR = 8  # the candidates first evaluated: within an eighth of the reach of the
 @dataclass(frozen=True)
 class HeldRelease:
     """The release ``index`` (a sample of the record: the first that moves), the held samples
-    in the window before it and their chi-square test's p, and the profile cost's drop from the first release's (whitened, in units
-    of the noise's innovation variance)."""
+    in the window before it and their chi-square test's p, and the profile cost's drop from
+    the first release's (whitened, in units of the noise's innovation variance: its likelihood
+    ratio)."""
 
     index: int
     n_held: int
@@ -49,7 +51,8 @@ class HeldRelease:
     gain: float
 
 
-def held_release(y: np.ndarray, r0: int, fit, block: int, fs: float, lo: int, hi: int, reach: int) -> HeldRelease | None:
+def held_release(y: np.ndarray, r0: int, fit, block: int, fs: float, lo: int, hi: int,
+                 reach: int) -> HeldRelease | None:
     """The release in [r0 - reach, r0 + reach] (inside ``y[lo:hi]``, samples at rate ``fs``)
     where the held model (module docstring) of ``fit``'s rates fits ``y[lo:hi]`` best. ``fit``
     is the decay's model of the samples from ``r0`` on (``DecayModel.raw_fit``: t = 0 at the

@@ -720,9 +720,9 @@ def _held(y: np.ndarray, good: np.ndarray, at: int, dm, period: float, fs: float
     """The release ``at`` (the change point's) moved to where the held model fits best
     (``hold.held_release``, within HOLD_REACH periods, on the window from there to HOLD_WINDOW
     periods after) if it fits significantly better there (its likelihood ratio, the profile
-    cost's drop in noise variances, above HOLD_GAIN), the model refitted from there, and again until it moves by less than
-    RELEASE_TOLERANCE of a period (RELEASE_PASSES at most). Unchanged where the window holds
-    no hold or a NaN."""
+    cost's drop in noise variances, above HOLD_GAIN) and the model refitted from there fits its
+    record about as well (``_as_good``); again until it moves by less than RELEASE_TOLERANCE of
+    a period (RELEASE_PASSES at most). Unchanged where the window holds no hold or a NaN."""
     reach = int(max(4, HOLD_REACH * period))
     for _ in range(RELEASE_PASSES):
         lo, hi = max(0, at - reach - 1), int(min(y.size, at + reach + HOLD_WINDOW * period))

@@ -67,6 +67,7 @@ RELEASE_TOLERANCE = 0.01  # of a period: where the release stops being looked fo
 HOLD_REACH = 0.5  # of a period: how far the held model may move the change point's release
 HOLD_WINDOW = 3.0  # periods after the release the held model is fitted on
 HOLD_HEAD = 16  # samples a hold lasts at least (``_hold_end``)
+PROMINENCE = 20.0  # a spectral peak this many noise powers high (a bin's chi-square(2) 1e-4 point over 2)
 HOLD_GAIN = 3.84  # the held model's likelihood ratio for a move: its 5 % point for one parameter
 HOLD_NOISE = 1.5  # of the innovations' std: how much worse the model from a moved release may fit (``_as_good``)
 
@@ -522,8 +523,9 @@ def _read_segment(ch: Channel, start: int, stop: int, f_hint_hz: float, skip: in
     first ``skip`` (a hold before a release is a step that would pull the peak down), or the
     envelope's ``f_hint_hz`` if that is higher. Where the samples start on a hold that ends
     before ``skip`` (the envelope's segment may start after the first swing of a heavily damped
-    decay, whose frequency it then misses), the peak after the hold instead, unless its loud
-    part is shorter (``noise``: the raw samples' white-noise std). Returns (y, block, frequency)."""
+    decay, whose frequency it then misses), also the peak after the hold, if it is
+    ``_prominent`` and higher (``noise``: the raw samples' white-noise std). Returns (y, block,
+    frequency)."""
     fs = float(ch.sample_rate_hz)
     q = max(1, int(fs // (20 * ENVELOPE_BAND_HZ[1])))
     y = read_block_means(ch, start, stop, q)
@@ -540,21 +542,21 @@ def _read_segment(ch: Channel, start: int, stop: int, f_hint_hz: float, skip: in
     # the peak on block means at 8 per period of 25 Hz or of four times the hint (a heavily damped
     # decay's envelope is mostly its hold's step, and its frequency low)
     k = max(1, int(fs / q // (8 * max(25.0, 4 * f_hint_hz))))
-    loudest = None  # (loud samples, peak): the start whose loud part is longest, the latest (the hold's end) on ties
     for i in starts:
         rest = y[i:]
         clean = rest[~np.isnan(rest)]
         if clean.size < 16 * k:
             continue
-        x = loud_part(detrended(block_means(clean, k)), 16)
+        means = detrended(block_means(clean, k))
+        x = loud_part(means, 16)
         try:
             peak = spectral_peak(x, fs / q / k, 1.0, min_hz=max(ENVELOPE_BAND_HZ[0], fs / q / x.size / k * 2),
                                  stderr=False)
         except NotIdentifiable:
             continue
-        if loudest is None or x.size >= loudest[0]:
-            loudest = (x.size, peak.freq_hz)
-    return y, q, (f if loudest is None else max(f, loudest[1]))
+        if i == starts[0] or _prominent(x, peak, means):  # from the hold's end, no peak the noise could make
+            f = max(f, peak.freq_hz)
+    return y, q, f
 
 
 def _pluck_near(events: list, ch: Channel, lo: int, hi: int) -> int | None:
@@ -762,6 +764,16 @@ def _after_the_hold(y: np.ndarray, lo: int, hi: int, period: float, noise: float
     hold for its first swing."""
     away = _hold_end(y, lo, hi, max(3, int(period / 16)), noise)
     return lo if away is None else int(max(lo, away - period / 4))
+
+
+def _prominent(x: np.ndarray, peak, means: np.ndarray) -> bool:
+    """Whether the periodogram of ``x`` at ``peak`` stands PROMINENCE times above what the noise
+    of ``means`` (the robust spread of its last quarter, where the decay is over) puts in a bin."""
+    tail = means[-max(4, means.size // 4):]
+    spread = 1.4826 * median(np.abs(tail - median(tail)))
+    b = int(np.clip(round(peak.freq_hz / peak.resolution_hz), 1, x.size // 2))
+    power = abs(np.fft.rfft(x - x.mean())[b]) ** 2
+    return power > PROMINENCE * x.size * spread**2
 
 
 def _hold_end(y: np.ndarray, lo: int, hi: int, head: int, noise: float) -> int | None:

@@ -151,3 +151,22 @@ def test_a_decay_that_starts_with_a_jump_keeps_its_release():
     d = identify({"x_p": ArrayChannel("x_p", "m", fs, x)})["channels"]["x_p"]["decay"]
     assert d["release"]["index"] == 400
     assert abs(d["zeta"] - zeta) < 3 * d["zeta_stderr"]
+
+
+@pytest.mark.parametrize("cell, k", [
+    (dict(zeta=0.5, fn=24.0, snr=40, noise="ar1", drift=0.0, lc=0.0), 28),
+    (dict(zeta=0.31, fn=5.6, snr=20, noise="white", drift=0.05, lc=0.0), 0),
+], ids=["zeta0.5-40dB-ar1-t28", "zeta0.31-20dB-drift-t0"])
+def test_release_search_frequency_from_the_hold_end_only_where_the_peak_is_no_noise(cell, k):
+    """Grid trials whose envelope's segment starts after the first swing: from there the
+    spectral peak misses the decay (3.8 Hz for 24 Hz: the release search then ran with a period
+    of 262 samples and found no decay above the noise). From the hold's end the peak is the
+    decay's, but at 20 dB a peak of a period of decay may be noise (43.5 Hz for 5.6 Hz): it
+    counts only where it stands 20 noise powers above its bin."""
+    from accuracy_bench import trial
+
+    bench, rec = trial(cell, k)
+    out = bench.run_fpse(rec, with_event=k % 2 == 0)
+    assert "failed" not in out, out
+    assert abs(out["zeta"] - cell["zeta"]) < 3 * out["zeta_se"]
+    assert abs(out["fn"] - cell["fn"]) < 3 * out["fn_se"]

@@ -119,8 +119,7 @@ def residuals(x: np.ndarray, X: np.ndarray, m: int, r: int, noise=None) -> np.nd
         Z, d = whiten(Z[:, :m], noise), whiten(d, noise)
     else:
         Z = Z[:, :m]
-    beta = np.linalg.pinv(Z.T @ Z, hermitian=True) @ (Z.T @ d)  # a few columns: the normal equations
-    return d - Z @ beta
+    return d - Z @ _solve(Z.T @ Z, Z.T @ d)  # a few columns: the normal equations
 
 
 def profile(x: np.ndarray, X: np.ndarray, m: int, idx: np.ndarray, noise) -> np.ndarray:
@@ -167,10 +166,18 @@ def _profile(x, X, m, idx, noise):
     if q > m:
         Gzd = Gzd - G[:, :m, m]
         Gdd = Gdd - 2 * G[:, m, q] + G[:, m, m]
-    # the pseudo-inverse: a column may vanish (a mode at zero frequency has no sine); a
-    # candidate where a fast mode extrapolated back overflows costs infinitely much
+    # a candidate where a fast mode extrapolated back overflows costs infinitely much
     ok = np.isfinite(Gzz).all(axis=(1, 2)) & np.isfinite(Gzd).all(axis=1) & np.isfinite(Gdd)
     cost = np.full(idx.size, np.inf)
-    beta = (np.linalg.pinv(Gzz[ok], hermitian=True) @ Gzd[ok][:, :, None])[:, :, 0]
+    beta = _solve(Gzz[ok], Gzd[ok][:, :, None])[:, :, 0]
     cost[ok] = Gdd[ok] - np.einsum("ci,ci->c", Gzd[ok], beta)
     return cost
+
+
+def _solve(G: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """G^-1 b for Gram matrices G (stacked or not), by the pseudo-inverse where one is singular
+    (a column may vanish: a mode at zero frequency has no sine)."""
+    try:
+        return np.linalg.solve(G, b)
+    except np.linalg.LinAlgError:
+        return np.linalg.pinv(G, hermitian=True) @ b

@@ -22,6 +22,10 @@ each alone and with ``--load N`` busy processes (pure-Python loops, one per core
 beside it, so the ratio loaded / alone is measured on the same machine in the same minute.
 
     python benchmarks/identify_throughput.py [--minutes 10] [--rate 10000] [--load 2] [--repeat 1]
+
+The CLI subprocess runs ``python -c``, which puts the current directory first on sys.path: it
+measures the ``fpse_lab`` of the directory it is run from (PYTHONPATH comes after it). Run it
+from the tree you want to measure.
 """
 
 from __future__ import annotations

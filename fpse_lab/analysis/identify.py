@@ -67,7 +67,7 @@ RELEASE_TOLERANCE = 0.01  # of a period: where the release stops being looked fo
 HOLD_REACH = 0.5  # of a period: how far the held model may move the change point's release
 HOLD_WINDOW = 3.0  # periods after the release the held model is fitted on
 HOLD_HEAD = 16  # samples a hold lasts at least (``_hold_end``)
-PROMINENCE = 20.0  # a spectral peak this many noise powers high (a bin's chi-square(2) 1e-4 point over 2)
+PROMINENCE = 20.0  # noise powers a spectral peak stands above its bin (white noise: probability e^-20 a bin)
 HOLD_GAIN = 3.84  # the held model's likelihood ratio for a move: its 5 % point for one parameter
 HOLD_NOISE = 1.5  # of the innovations' std: how much worse the model from a moved release may fit (``_as_good``)
 

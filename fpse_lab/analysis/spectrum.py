@@ -104,10 +104,11 @@ def spectral_peak(x: np.ndarray, sample_rate_hz: float, noise: float, min_hz: fl
     if not abs(B) > 0:
         raise NotIdentifiable("no spectral peak: the record is constant")
     D = 2 * B - A - C
-    r = (A - C) / D if D != 0 else 0.0
+    with np.errstate(over="ignore", invalid="ignore"):
+        r = complex((A - C) / D) if D != 0 else 0j
     # within half a bin of the strongest one (where a sinusoid's peak is); a noise "peak" whose
     # neighbours nearly cancel D would be put anywhere, past the Nyquist frequency even
-    delta = min(0.5, max(-0.5, corr * r.real))
+    delta = min(0.5, max(-0.5, corr * r.real)) if math.isfinite(r.real) else 0.0
     df = sample_rate_hz / n
     if not stderr:
         return Peak(freq_hz=(k + delta) * df, stderr_hz=math.nan, resolution_hz=df)

@@ -74,11 +74,13 @@ def test_matrix_pencil_separates_piston_and_displacer(make, rng):
     assert p.offset == pytest.approx(1.0, abs=0.01)
 
 
+@pytest.mark.filterwarnings("error")
 @settings(max_examples=200, deadline=None)
 @given(arrays(np.float64, st.integers(8, 64), elements=st.floats(-1e3, 1e3)))
 def test_peak_lies_within_half_a_bin_of_the_strongest(x):
     """Whatever the record (noise, 16 samples of it even), the peak is within half a bin of its
-    strongest bin, so never past the Nyquist frequency. The interpolation alone put a noise
+    strongest bin, so never past the Nyquist frequency, and no numpy warning escapes (a
+    denominator of 1e-300 overflowed). The interpolation alone put a noise
     peak of 16 block means at 200 Hz at 654 Hz (a zeta-0.5 decay's release then searched at it)."""
     try:
         peak = spectral_peak(x, 200.0, 1.0, stderr=False)

@@ -137,6 +137,12 @@ def median(x: np.ndarray, axis: int | None = None):
     return np.where(np.isnan(x).any(axis=axis), math.nan, m)
 
 
+def robust_std(x: np.ndarray) -> float:
+    """The standard deviation of Gaussian ``x`` from its median absolute deviation (1.4826 MAD):
+    blind to the few samples of a decay or a spike among noise."""
+    return 1.4826 * median(np.abs(x - median(x)))
+
+
 def detrended(x: np.ndarray) -> np.ndarray:
     """x (evenly spaced samples) less its least-squares straight line."""
     u = np.arange(x.size) - (x.size - 1) / 2
@@ -267,5 +273,8 @@ def window_max(x: np.ndarray, w: int) -> np.ndarray:
 
 def runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """[start, stop) of the runs of True in ``mask``."""
+    mask = np.asarray(mask)
+    if mask.all():  # the usual record: no NaN in it
+        return [(0, mask.size)] if mask.size else []
     d = np.diff(np.concatenate([[0], np.asarray(mask).astype(np.int8), [0]]))
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))

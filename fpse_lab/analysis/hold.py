@@ -40,13 +40,12 @@ NEAR = 8  # the candidates first evaluated: within an eighth of the reach of the
 
 @dataclass(frozen=True)
 class HeldRelease:
-    """The release ``index`` (a sample of the record: the first that moves), the held samples
-    in the window before it and their chi-square test's p, and the profile cost's drop from
+    """The release ``index`` (a sample of the record: the first that moves), the chi-square
+    test's p of the held samples before it in the window, and the profile cost's drop from
     the first release's (whitened, in units of the noise's innovation variance: its likelihood
     ratio)."""
 
     index: int
-    n_held: int
     hold_p: float
     gain: float
 
@@ -99,7 +98,7 @@ def held_release(y: np.ndarray, r0: int, fit, block: int, fs: float, lo: int, hi
         return None
     here = np.flatnonzero(idx == r0 - lo)
     at0 = float(costs[here[0]]) if here.size else float(np.sum(residuals(x, X, m, r0 - lo, noise) ** 2))
-    return HeldRelease(lo + r, r, hold_p, (at0 - float(costs[i])) / s2)
+    return HeldRelease(lo + r, hold_p, (at0 - float(costs[i])) / s2)
 
 
 def held_design(X: np.ndarray, r: int) -> np.ndarray:

@@ -40,7 +40,7 @@ import numpy as np
 
 from fpse_lab import __version__
 from fpse_lab.analysis.channel import Channel
-from fpse_lab.analysis.dsp import chi2_sf, detrended, median
+from fpse_lab.analysis.dsp import chi2_sf, detrended, median, robust_std, runs
 from fpse_lab.analysis.decay import fit_damped_sinusoids
 from fpse_lab.analysis.hold import held_release
 from fpse_lab.analysis.methods import (
@@ -534,8 +534,7 @@ def _read_segment(ch: Channel, start: int, stop: int, f_hint_hz: float, skip: in
     moved = None
     if noise > 0 and head.size > 2 * HOLD_HEAD and not np.isnan(head).any():
         # the hold's own spread where the noise is coloured (a white-noise std reads it low)
-        spread = 1.4826 * median(np.abs(head - median(head)))
-        moved = _hold_end(y, 0, starts[0], HOLD_HEAD, max(noise / math.sqrt(q), spread))
+        moved = _hold_end(y, 0, starts[0], HOLD_HEAD, max(noise / math.sqrt(q), robust_std(head)))
     if moved is not None:
         starts.append(moved)
     f = f_hint_hz
@@ -613,7 +612,7 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
                                               f"the release: a grab?)" if event is not None else "")
     raw_release = start + release * q
     parts = []
-    for a, b in _runs(good[release:]):
+    for a, b in runs(good[release:]):
         if b - a < period:
             continue
         part = analyze_decay(y[release + a:release + b], fs / q, noise=noise, frequency_hz=f, max_modes=max_modes,
@@ -662,7 +661,7 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
     model on the record from the release (the whole selection, when the model was the last
     decay's, or when that round changes it: then the held model's release again)."""
     def model_from(i, start=None, refit=False, rounds=None):
-        clean = _runs(good[i:])
+        clean = runs(good[i:])
         stop = i + clean[0][1] if clean and clean[0][0] == 0 else i
         if stop - i < max(8, period):
             return None
@@ -769,8 +768,7 @@ def _after_the_hold(y: np.ndarray, lo: int, hi: int, period: float, noise: float
 def _prominent(x: np.ndarray, peak, means: np.ndarray) -> bool:
     """Whether the periodogram of ``x`` at ``peak`` stands PROMINENCE times above what the noise
     of ``means`` (the robust spread of its last quarter, where the decay is over) puts in a bin."""
-    tail = means[-max(4, means.size // 4):]
-    spread = 1.4826 * median(np.abs(tail - median(tail)))
+    spread = robust_std(means[-max(4, means.size // 4):])
     b = int(np.clip(round(peak.freq_hz / peak.resolution_hz), 1, x.size // 2))
     power = abs(np.fft.rfft(x - x.mean())[b]) ** 2
     return power > PROMINENCE * x.size * spread**2
@@ -795,14 +793,6 @@ def _prediction_var(fit, terms) -> np.ndarray:
     uncertain."""
     J = terms.jacobian(fit.beta)
     return np.maximum(np.einsum("ij,ij->i", J @ fit.curvature_cov, J), 0.0)  # diag(J C J^T)
-
-
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """[start, stop) of the runs of True in ``mask``."""
-    if mask.all():  # the usual record: no NaN in it
-        return [(0, mask.size)] if mask.size else []
-    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
 
 
 def _limit_cycle_row(ch: Channel, seg: Segment, a: DecayAnalysis, t0: float, row: dict) -> list[dict]:
@@ -856,7 +846,7 @@ def _oscillation(ch: Channel, seg: Segment) -> dict:
     else:
         start = seg.stop - length
     y, q, f = _read_segment(ch, start, start + length, seg.frequency_hz)
-    a, b = max(_runs(~np.isnan(y)), key=lambda r: r[1] - r[0], default=(0, 0))
+    a, b = max(runs(~np.isnan(y)), key=lambda r: r[1] - r[0], default=(0, 0))
     k = averaging_block(fs / q, f)
     y = block_means(y[a:b], k)
     a, b, q = a // k, b // k, q * k

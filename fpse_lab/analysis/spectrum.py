@@ -33,7 +33,7 @@ import numpy as np
 from fpse_lab.analysis.crb import cramer_rao_bound
 from fpse_lab.analysis.decay import DampedSinusoid
 from fpse_lab.analysis.dsp import analytic_signal  # noqa: F401  (re-exported: spectrum.analytic_signal)
-from fpse_lab.analysis.dsp import median
+from fpse_lab.analysis.dsp import median, robust_std
 from fpse_lab.analysis.modal import ModeEstimate, NotIdentifiable
 
 LOUD = 5.0  # a decay's loud part: above this many robust noise std
@@ -81,7 +81,7 @@ def loud_part(x: np.ndarray, shortest: int) -> np.ndarray:
     u = 2 * math.pi * k * np.arange(tail.size) / pad
     C = np.column_stack([np.ones(tail.size), np.cos(u), np.sin(u)])
     rest = tail - C @ np.linalg.lstsq(C, tail, rcond=None)[0]
-    scale = 1.4826 * median(np.abs(rest - median(rest)))
+    scale = robust_std(rest)
     loud = np.flatnonzero(np.abs(x) > LOUD * scale)
     end = int(loud[-1]) + 1 if loud.size else x.size
     return x[:max(end, shortest)]

@@ -105,3 +105,22 @@ def test_window_max_is_the_maximum_of_every_window(w):
     x = np.random.default_rng(w).standard_normal(200)
     expected = [x[i:i + w].max() for i in range(x.size - w + 1)]
     assert np.array_equal(dsp.window_max(x, w), expected)
+
+
+def test_robust_std_is_the_noise_std_beside_a_few_loud_samples():
+    """1.4826 MAD: the std of Gaussian noise within its sampling error, whatever 2 % of loud
+    samples (a decay's first swing) sit among it; the plain std is far off."""
+    from fpse_lab.analysis.dsp import robust_std
+
+    x = np.random.default_rng(4).standard_normal(20000)
+    x[:400] = 50.0
+    assert abs(robust_std(x) - 1.0) < 0.05
+    assert np.std(x) > 5
+
+
+def test_runs_of_all_true_and_with_holes():
+    from fpse_lab.analysis.dsp import runs
+
+    assert runs(np.ones(5, bool)) == [(0, 5)]
+    assert runs(np.ones(0, bool)) == []
+    assert runs(np.array([1, 1, 0, 1, 0, 0, 1], bool)) == [(0, 2), (3, 4), (6, 7)]

@@ -17,7 +17,9 @@ identification needs from them is small and is here, each checked against scipy 
 * ``peaks``: local maxima (the middle of a flat top) at least ``distance`` samples apart,
   higher ones first (scipy.signal.find_peaks with ``distance``);
 * ``runs``: [start, stop) of the runs of True in a mask; ``window_max``: a running maximum;
-* ``median``: numpy's median of a 1-D array, faster; ``detrended``: x less its least-squares line.
+* ``median``: numpy's median of a 1-D array, faster; ``detrended``: x less its least-squares line;
+* ``nelder_mead``: the downhill simplex minimiser (scipy.optimize's ``Nelder-Mead``, its
+  coefficients, first simplex and stopping rule).
 """
 
 from __future__ import annotations
@@ -278,3 +280,51 @@ def runs(mask: np.ndarray) -> list[tuple[int, int]]:
         return [(0, mask.size)] if mask.size else []
     d = np.diff(np.concatenate([[0], np.asarray(mask).astype(np.int8), [0]]))
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+
+
+# --------------------------------------------------------------------------- minimisation
+
+def nelder_mead(f, x0, xatol: float = 1e-4, fatol: float = 1e-4, max_iter: int | None = None) -> np.ndarray:
+    """The minimiser of ``f`` near ``x0`` by the downhill simplex (Nelder & Mead, Computer
+    Journal 7, 308-313, 1965) as scipy.optimize runs it: reflection 1, expansion 2, contraction
+    and shrink 1/2, the first simplex ``x0`` with each coordinate in turn 5 % larger (0.00025 if
+    zero), stopped when every vertex is within ``xatol`` of the best in each coordinate and
+    within ``fatol`` of it in value (or after ``max_iter``, 200 per dimension)."""
+    x0 = np.asarray(x0, dtype=float)
+    n = x0.size
+    max_iter = 200 * n if max_iter is None else max_iter
+    sim = np.tile(x0, (n + 1, 1))
+    for k in range(n):
+        sim[k + 1, k] = 1.05 * x0[k] if x0[k] != 0 else 0.00025
+    fs = np.array([f(v) for v in sim])
+    for _ in range(max_iter):
+        order = np.argsort(fs, kind="stable")
+        sim, fs = sim[order], fs[order]
+        if np.max(np.abs(sim[1:] - sim[0])) <= xatol and np.max(np.abs(fs[0] - fs[1:])) <= fatol:
+            break
+        centre = sim[:-1].mean(axis=0)
+        xr = 2 * centre - sim[-1]
+        fr = f(xr)
+        if fr < fs[0]:
+            xe = 3 * centre - 2 * sim[-1]
+            fe = f(xe)
+            sim[-1], fs[-1] = (xe, fe) if fe < fr else (xr, fr)
+            continue
+        if fr < fs[-2]:
+            sim[-1], fs[-1] = xr, fr
+            continue
+        if fr < fs[-1]:  # outside contraction
+            xc = 1.5 * centre - 0.5 * sim[-1]
+            fc = f(xc)
+            if fc <= fr:
+                sim[-1], fs[-1] = xc, fc
+                continue
+        else:  # inside contraction
+            xc = 0.5 * centre + 0.5 * sim[-1]
+            fc = f(xc)
+            if fc < fs[-1]:
+                sim[-1], fs[-1] = xc, fc
+                continue
+        sim[1:] = sim[0] + 0.5 * (sim[1:] - sim[0])  # shrink towards the best
+        fs[1:] = [f(v) for v in sim[1:]]
+    return sim[int(np.argmin(fs))]

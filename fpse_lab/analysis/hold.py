@@ -22,20 +22,29 @@ samples does not, and every candidate is evaluated (``profile``: all of them fro
 prefix and suffix sums, exact under the AR noise model). ``held_release`` returns None when
 the samples before the best release do not fit a frozen level (a hand moving the piston, a
 pluck of a piston still swinging).
+
+``release_search`` is for when there is no decay model to take the rates from: a heavily
+damped decay at low SNR is over by the time a model can be fitted after the release for sure.
+It profiles the rates too: the lowest cost over every candidate release of the held model of
+one damped mode (white noise), on a grid of damping ratios and frequencies, then refined by a
+simplex; the identification then starts from that release and those rates.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from fpse_lab.analysis.decay import legendre_basis
-from fpse_lab.analysis.dsp import chi2_sf
-from fpse_lab.analysis.noise import fit_ar, whiten
+from fpse_lab.analysis.dsp import chi2_sf, nelder_mead
+from fpse_lab.analysis.noise import fit_ar, white, whiten
 
 HOLD_ALPHA = 1e-3  # the held samples' chi-square test: below this p they are no hold
 NEAR = 8  # the candidates first evaluated: within an eighth of the reach of the first release
+SEARCH_ZETAS = np.geomspace(0.01, 0.9, 10)  # ``release_search``'s grid: damping ratios ...
+SEARCH_STEP = 1.12  # ... and frequencies this factor apart
 
 
 @dataclass(frozen=True)
@@ -99,6 +108,63 @@ def held_release(y: np.ndarray, r0: int, fit, block: int, fs: float, lo: int, hi
     here = np.flatnonzero(idx == r0 - lo)
     at0 = float(costs[here[0]]) if here.size else float(np.sum(residuals(x, X, m, r0 - lo, noise) ** 2))
     return HeldRelease(lo + r, hold_p, (at0 - float(costs[i])) / s2)
+
+
+@dataclass(frozen=True)
+class SearchedRelease:
+    """``release_search``'s answer: the release ``index`` (a sample of the record), the mode's
+    decay rate ``sigma`` and damped frequency ``omega_d`` (per second) and the cost there
+    (the residual sum of squares)."""
+
+    index: int
+    sigma: float
+    omega_d: float
+    cost: float
+
+
+def release_search(y: np.ndarray, lo: int, hi: int, first: int, last: int, fs: float,
+                   band_hz: tuple[float, float]) -> SearchedRelease | None:
+    """The release in [first, last] where the held model (module docstring) of one damped
+    mode and an offset fits ``y[lo:hi]`` (samples at rate ``fs``) best, its rates profiled: the
+    lowest cost over the candidates on a grid of SEARCH_ZETAS and of frequencies SEARCH_STEP
+    apart in ``band_hz`` (but at least a cycle in the window and at most fs/4), refined from
+    the grid's best by Nelder-Mead on log sigma and log omega_d inside those bounds (damping
+    ratio at most the grid's highest). White noise: the release's place, not its errors (the
+    decay's model then finds the noise's colour). None if no candidate has a finite cost."""
+    first, last = max(first, lo), min(last, hi - 7)
+    f_lo = max(band_hz[0], fs / (hi - lo))
+    f_hi = min(band_hz[1], fs / 4)
+    if last < first or not 0 < f_lo < f_hi:
+        return None
+    x = np.asarray(y[lo:hi], dtype=float)
+    t = (np.arange(lo, hi) - first) / fs  # t = 0 at the first candidate: held rows at most 1
+    idx = np.arange(first, last + 1) - lo
+    ones, unit = np.ones(t.size), white(1.0)
+    w_lo, w_hi = math.log(2 * math.pi * f_lo), math.log(2 * math.pi * f_hi)
+    z_hi = float(SEARCH_ZETAS[-1])
+
+    def costs(p):
+        E = np.exp(t * complex(-math.exp(p[0]), math.exp(p[1])))
+        return profile(x, np.column_stack([ones, E.real, E.imag]), 3, idx, unit)
+
+    def best(p):
+        if not w_lo <= p[1] <= w_hi or math.exp(p[0] - p[1]) > z_hi / math.sqrt(1 - z_hi**2):
+            return 1e300  # outside the bounds: sigma / omega_d is zeta / sqrt(1 - zeta^2)
+        c = float(np.min(costs(p)))
+        return c if math.isfinite(c) else 1e300
+
+    grid = [(math.log(z * w), math.log(w * math.sqrt(1 - z * z)))
+            for z in SEARCH_ZETAS
+            for w in np.geomspace(2 * math.pi * f_lo, 2 * math.pi * f_hi,
+                                  1 + int(math.ceil(math.log(f_hi / f_lo) / math.log(SEARCH_STEP))))
+            if math.log(w * math.sqrt(1 - z * z)) >= w_lo]
+    start = min(grid, key=best)
+    p = nelder_mead(best, start, xatol=1e-4, fatol=1e-9)
+    c = costs(p)
+    i = int(np.argmin(c))
+    if not np.isfinite(c[i]):
+        return None
+    return SearchedRelease(lo + int(idx[i]), math.exp(p[0]), math.exp(p[1]), float(c[i]))
 
 
 def held_design(X: np.ndarray, r: int) -> np.ndarray:

@@ -42,7 +42,7 @@ from fpse_lab import __version__
 from fpse_lab.analysis.channel import Channel
 from fpse_lab.analysis.dsp import chi2_sf, detrended, median, robust_std, runs
 from fpse_lab.analysis.decay import fit_damped_sinusoids
-from fpse_lab.analysis.hold import held_release
+from fpse_lab.analysis.hold import held_release, release_search
 from fpse_lab.analysis.methods import (
     METHODS, SAMPLES_PER_PERIOD, DecayAnalysis, analyze_decay, averaging_block, decay_model,
     limit_cycle_significant, limit_cycle_test, refit_model, unaveraged_beta, with_secondary,
@@ -610,21 +610,62 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
         release, model = _release_before(y, filled, good, ends, period, f, fs / q, noise, max_modes, previous)
         how = "change point of the signal" + (f" (the pluck event at {ch.t0_s + event / fs:.4g} s does not mark "
                                               f"the release: a grab?)" if event is not None else "")
-    raw_release = start + release * q
-    parts = []
-    for a, b in runs(good[release:]):
-        if b - a < period:
-            continue
-        part = analyze_decay(y[release + a:release + b], fs / q, noise=noise, frequency_hz=f, max_modes=max_modes,
-                             model=model if a == 0 else None, secondary=False)
-        t0 = ch.t0_s + (raw_release + a * q + (q - 1) / 2) / fs + part.time_offset_s
-        info = {"index": int(raw_release + a * q), "time_s": _f(ch.t0_s + (raw_release + a * q) / fs),
-                "from": how if a == 0 else "end of a NaN hole",
-                "event_s": _f(ch.t0_s + event / fs) if event is not None else None}
-        parts.append((part, t0, info))
-    if not parts:
-        raise TooShort(f"less than one clean period ({1 / f:.3g} s) of decay")
+    def analysed(release, model, how):
+        raw_release = start + release * q
+        parts = []
+        for a, b in runs(good[release:]):
+            if b - a < period:
+                continue
+            part = analyze_decay(y[release + a:release + b], fs / q, noise=noise, frequency_hz=f,
+                                 max_modes=max_modes, model=model if a == 0 else None, secondary=False)
+            t0 = ch.t0_s + (raw_release + a * q + (q - 1) / 2) / fs + part.time_offset_s
+            info = {"index": int(raw_release + a * q), "time_s": _f(ch.t0_s + (raw_release + a * q) / fs),
+                    "from": how if a == 0 else "end of a NaN hole",
+                    "event_s": _f(ch.t0_s + event / fs) if event is not None else None}
+            parts.append((part, t0, info))
+        if not parts:
+            raise TooShort(f"less than one clean period ({1 / f:.3g} s) of decay")
+        return parts
+
+    try:
+        parts, error = analysed(release, model, how), None
+        if parts[0][0].method == "least_squares":
+            return parts
+    except NotIdentifiable as exc:
+        parts, error = None, exc
+    # a heavy decay at low SNR, over by the time a model can be fitted after the release for
+    # sure (no decay found, or not one least squares could be chosen for): the release where
+    # the held model fits with its rates profiled too (either frequency may be the noise's:
+    # the window is the longer period's)
+    longest = max(period, fs / seg.frequency_hz / q)
+    lo = _after_the_hold(filled, max(0, int(min(first_swing, safe) - 1.5 * longest)), safe, period, noise)
+    found = _searched(y, filled, good, lo, safe, longest, fs / q, noise, max_modes)
+    try:
+        searched = found and analysed(*found, "held model over the first swing, its rates profiled (no model after it)")
+    except NotIdentifiable:
+        searched = None
+    if searched and searched[0][0].method == "least_squares":
+        return searched  # (only a model least squares holds: the search always finds something)
+    if parts is None:
+        raise error
     return parts
+
+
+def _searched(y, filled, good, first: int, last: int, period: float, fs: float, noise: float, max_modes: int):
+    """(release, model) from the release in [first, last] where the held model of one damped
+    mode fits best with its rates profiled (``hold.release_search`` over the envelope's band,
+    on the window from half a ``period`` before to HOLD_WINDOW periods after), the
+    model selected from there (started from those rates) and the release moved where that
+    model's held model fits (``_held``); None if there is no such release or no model."""
+    lo, hi = int(max(0, first - period / 2)), int(min(y.size, last + HOLD_WINDOW * period))
+    if not good[lo:hi].all():
+        return None
+    found = release_search(filled, lo, hi, first, last, fs, ENVELOPE_BAND_HZ)
+    if found is None:
+        return None
+    f = found.omega_d / (2 * math.pi)
+    return _release(y, filled, good, found.index, found.index, fs / f, f, fs, noise, max_modes,
+                    seed=(found.sigma, found.omega_d))
 
 
 def _release_before(y, filled, good, ends: list[int], period: float, f_hz: float, fs: float, noise: float,
@@ -645,7 +686,7 @@ def _release_before(y, filled, good, ends: list[int], period: float, f_hz: float
 
 
 def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: int, period: float, f_hz: float,
-             fs: float, noise: float, max_modes: int, previous=None):
+             fs: float, noise: float, max_modes: int, previous=None, seed=None):
     """The release in y[lo:hi] (blocks of a few raw samples at rate ``fs``), and the decay's model
     from there (a ``methods.DecayModel``, or None to make it anew). The model (``decay_model``:
     drift, limit cycle, modes, noise; its first model ``previous``, the last decay's, if given:
@@ -659,7 +700,9 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
     change point's costs take the noise as white and the model as fixed, and under coloured
     noise put the release a few samples early). One round of the selection then checks the
     model on the record from the release (the whole selection, when the model was the last
-    decay's, or when that round changes it: then the held model's release again)."""
+    decay's, or when that round changes it: then the held model's release again). ``seed``
+    (sigma, omega_d): the release is ``hi`` already (``_searched``'s), its model selected from
+    there started from those rates, and only the held model moves it."""
     def model_from(i, start=None, refit=False, rounds=None):
         clean = runs(good[i:])
         stop = i + clean[0][1] if clean and clean[0][0] == 0 else i
@@ -672,6 +715,9 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
             return None
         return dm if dm.fit is not None else None
 
+    if seed is not None:
+        dm = model_from(hi, seed)
+        return (hi, None) if dm is None else _checked(y, good, hi, dm, period, fs, model_from, max_modes, True)
     if hi - lo < 3:
         return (hi if hi <= lo else lo), None
     lo = _after_the_hold(filled, lo, hi, period, noise)
@@ -703,6 +749,13 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
         lo, hi = int(max(lo0, release - period / 2)), int(min(hi0, release + period / 4))
         if back:
             break
+    return _checked(y, good, at, dm, period, fs, model_from, max_modes, selected)
+
+
+def _checked(y: np.ndarray, good: np.ndarray, at: int, dm, period: float, fs: float, model_from, max_modes: int,
+             selected: bool):
+    """(release, model): ``at`` moved where the held model fits best (``_held``), and the
+    model's selection checked on the record from there (``_release``)."""
     dm, at = _held(y, good, at, dm, period, fs, model_from)
     try:  # the model's selection checked on the record from the release (one round: the first
         # swing may show a weak second mode or a drift the shorter record did not)

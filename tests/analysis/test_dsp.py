@@ -124,3 +124,21 @@ def test_runs_of_all_true_and_with_holes():
     assert runs(np.ones(5, bool)) == [(0, 5)]
     assert runs(np.ones(0, bool)) == []
     assert runs(np.array([1, 1, 0, 1, 0, 0, 1], bool)) == [(0, 2), (3, 4), (6, 7)]
+
+
+@pytest.mark.parametrize("x0", [[-1.2, 1.0], [0.0, 0.0], [2.0, -1.5]])
+def test_nelder_mead_is_scipys(x0):
+    """The same simplex steps as scipy's Nelder-Mead: the same minimiser of Rosenbrock's
+    function from each start, and of a shifted quadratic in three dimensions."""
+    from scipy.optimize import minimize
+
+    def rosen(x):
+        return float((1 - x[0]) ** 2 + 100 * (x[1] - x[0] ** 2) ** 2)
+
+    ours = dsp.nelder_mead(rosen, x0, xatol=1e-8, fatol=1e-12)
+    theirs = minimize(rosen, x0, method="Nelder-Mead", options={"xatol": 1e-8, "fatol": 1e-12}).x
+    np.testing.assert_allclose(ours, theirs, atol=1e-6)
+    np.testing.assert_allclose(ours, [1.0, 1.0], atol=1e-5)
+    c = np.array([0.3, -2.0, 5.0])
+    q = dsp.nelder_mead(lambda v: float(np.sum((v - c) ** 2 * [1.0, 4.0, 9.0])), [*x0, 1.0], xatol=1e-9, fatol=1e-14)
+    np.testing.assert_allclose(q, c, atol=1e-7)

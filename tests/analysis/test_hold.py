@@ -32,10 +32,10 @@ def test_profile_is_the_explicit_least_squares_at_every_release(noise, cycle):
     np.testing.assert_allclose(profile(x, X, 5, idx, noise), explicit, rtol=1e-9)
 
 
-def _plucked(rng, zeta=0.5, fn=24.0, snr_db=40.0, n_hold=300, before=None):
+def _plucked(rng, zeta=0.5, fn=24.0, snr_db=40.0, n_hold=300, before=None, corner_hz=50.0):
     """A hold at the release position, then a free decay from a random phase, in AR(1) noise
-    with a 50 Hz corner (the accuracy grid's). ``before``: the samples before the release
-    instead of the hold (a hand moving the piston)."""
+    with a 50 Hz corner (the accuracy grid's; ``corner_hz`` None: white). ``before``: the
+    samples before the release instead of the hold (a hand moving the piston)."""
     wn = 2 * math.pi * fn
     s, wd = zeta * wn, wn * math.sqrt(1 - zeta**2)
     n = n_hold + 1000
@@ -44,7 +44,9 @@ def _plucked(rng, zeta=0.5, fn=24.0, snr_db=40.0, n_hold=300, before=None):
     x = 1.0 + np.exp(-s * tt) * np.cos(wd * tt - phase)
     x[:n_hold] = x[n_hold] if before is None else before(tt[:n_hold]) + x[n_hold]
     sigma = 1 / math.sqrt(2) / 10 ** (snr_db / 20)
-    nm = ar1_with_corner(sigma, 50.0, FS)
+    if corner_hz is None:
+        return x + sigma * rng.standard_normal(n), (s, wd)
+    nm = ar1_with_corner(sigma, corner_hz, FS)
     e = nm.innovation_std * rng.standard_normal(n)
     e[0] = sigma * rng.standard_normal()
     return x + lfilter([1.0], [1.0, -nm.coefficients[0]], e), (s, wd)
@@ -170,3 +172,41 @@ def test_release_search_frequency_from_the_hold_end_only_where_the_peak_is_no_no
     assert "failed" not in out, out
     assert abs(out["zeta"] - cell["zeta"]) < 3 * out["zeta_se"]
     assert abs(out["fn"] - cell["fn"]) < 3 * out["fn_se"]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_release_search_profiles_the_rates_with_the_release(seed):
+    """A heavy decay at 20 dB in white noise (the search's premise) with no model and no
+    frequency to start from (the band the envelope searches): the search's cost is no higher
+    than the cost at the true release and rates (it is the minimum over both), and its release
+    within 5 samples (an eighth of a period) of the truth. (Under AR(1) noise the release
+    moves further: there the decay's model, its noise model found, moves it again: ``_held``.)"""
+    from fpse_lab.analysis.hold import release_search
+
+    rng = np.random.default_rng(seed)
+    y, (s, wd) = _plucked(rng, snr_db=20.0, corner_hz=None)
+    n_hold = 300
+    found = release_search(y, 200, 450, 240, 340, FS, (0.3, 150.0))
+    t = (np.arange(200, 450) - n_hold) / FS
+    E = np.exp(np.maximum(t, 0) * complex(-s, wd))
+    X = np.column_stack([np.ones(t.size), E.real, E.imag])
+    at_truth = float(np.sum(residuals(y[200:450], X, 3, 0) ** 2))
+    assert found.cost <= at_truth * (1 + 1e-9)
+    assert abs(found.index - n_hold) <= 5
+
+
+@pytest.mark.parametrize("k, event, before", [(1, False, "no decay above the noise"),
+                                              (97, False, "half_power at 325 Hz, fn 861 CRB off"),
+                                              (4, True, "no decay above the noise")])
+def test_heavy_decay_at_20_db_from_the_searched_release(k, event, before):
+    """Grid trials of the cell zeta 0.5, 24 Hz, 20 dB, white: the change point's model, from
+    after the first swing, was the noise's, and the decay refused or the biased half-power
+    chosen. From the release the held model finds with its rates profiled, least squares."""
+    from accuracy_bench import trial
+
+    cell = dict(zeta=0.5, fn=24.0, snr=20, noise="white", drift=0.0, lc=0.0)
+    bench, rec = trial(cell, k)
+    out = bench.run_fpse(rec, with_event=event)
+    assert "failed" not in out, (before, out)
+    assert abs(out["zeta"] - 0.5) < 3 * out["zeta_se"]
+    assert abs(out["fn"] - 24.0) < 3 * out["fn_se"]

@@ -113,13 +113,19 @@ def held_release(y: np.ndarray, r0: int, fit, block: int, fs: float, lo: int, hi
 @dataclass(frozen=True)
 class SearchedRelease:
     """``release_search``'s answer: the release ``index`` (a sample of the record), the mode's
-    decay rate ``sigma`` and damped frequency ``omega_d`` (per second) and the cost there
-    (the residual sum of squares)."""
+    decay rate ``sigma`` and damped frequency ``omega_d`` (per second), the cost there (the
+    residual sum of squares) and the noise variance it implies."""
 
     index: int
     sigma: float
     omega_d: float
     cost: float
+    noise_var: float  # the cost over the window's samples less the parameters
+
+    def gain(self, other: "SearchedRelease") -> float:
+        """The cost's drop from ``other`` (a search of the same window) in noise variances:
+        the likelihood ratio (white noise) of this release over that one."""
+        return (other.cost - self.cost) / self.noise_var
 
 
 def release_search(y: np.ndarray, lo: int, hi: int, first: int, last: int, fs: float,
@@ -164,7 +170,8 @@ def release_search(y: np.ndarray, lo: int, hi: int, first: int, last: int, fs: f
     i = int(np.argmin(c))
     if not np.isfinite(c[i]):
         return None
-    return SearchedRelease(lo + int(idx[i]), math.exp(p[0]), math.exp(p[1]), float(c[i]))
+    return SearchedRelease(lo + int(idx[i]), math.exp(p[0]), math.exp(p[1]), float(c[i]),
+                           float(c[i]) / max(x.size - 6, 1))
 
 
 def held_design(X: np.ndarray, r: int) -> np.ndarray:

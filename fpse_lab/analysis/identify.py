@@ -12,6 +12,9 @@ Per channel:
 2. every decay starts at its release (``_release``): the change point between the hold (or
    nothing) and the decay's model extrapolated back from after the release, in the pluck
    event's window if the signal agrees with it, so the first swing belongs to the decay;
+   where the decay from there is refused or least squares cannot be chosen (a heavy decay at
+   low SNR, over before a model can be fitted after the release for sure), the release where
+   the held model of one mode fits with its rates profiled too (``_searched``);
 3. the decay record (block-averaged, which leaves frequency and damping unchanged) gets its
    model (``methods.decay_model``: drift, limit cycle, modes and noise colour chosen by score
    and Wald tests) and ``analyze_decay`` (methods.py) the method and its reason; the other
@@ -70,6 +73,8 @@ HOLD_HEAD = 16  # samples a hold lasts at least (``_hold_end``)
 PROMINENCE = 20.0  # noise powers a spectral peak stands above its bin (white noise: probability e^-20 a bin)
 HOLD_GAIN = 3.84  # the held model's likelihood ratio for a move: its 5 % point for one parameter
 HOLD_NOISE = 1.5  # of the innovations' std: how much worse the model from a moved release may fit (``_as_good``)
+MOVING_BEFORE = 1.25  # spread before a release over that after it that means a swing was left out
+SEARCH_GAIN = 10.83  # the searched release's likelihood ratio over the change point's: its 0.1 % point, one dof
 
 
 class TooShort(NotIdentifiable):
@@ -627,19 +632,22 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
             raise TooShort(f"less than one clean period ({1 / f:.3g} s) of decay")
         return parts
 
+    against = None
     try:
         parts, error = analysed(release, model, how), None
         if parts[0][0].method == "least_squares":
-            return parts
+            if not _moving_before(filled, release, fs / q / parts[0][0].chosen.fd_hz):
+                return parts
+            against = release  # the searched release only where it fits better
     except NotIdentifiable as exc:
         parts, error = None, exc
     # a heavy decay at low SNR, over by the time a model can be fitted after the release for
-    # sure (no decay found, or not one least squares could be chosen for): the release where
-    # the held model fits with its rates profiled too (either frequency may be the noise's:
-    # the window is the longer period's)
+    # sure (no decay found, not one least squares could be chosen for, or one whose record
+    # leaves out a first swing): the release where the held model fits with its rates
+    # profiled too (either frequency may be the noise's: the window is the longer period's)
     longest = max(period, fs / seg.frequency_hz / q)
     lo = _after_the_hold(filled, max(0, int(min(first_swing, safe) - 1.5 * longest)), safe, period, noise)
-    found = _searched(y, filled, good, lo, safe, longest, fs / q, noise, max_modes)
+    found = _searched(y, filled, good, lo, safe, longest, fs / q, noise, max_modes, against)
     try:
         searched = found and analysed(*found, "held model over the first swing, its rates profiled (no model after it)")
     except NotIdentifiable:
@@ -651,18 +659,24 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
     return parts
 
 
-def _searched(y, filled, good, first: int, last: int, period: float, fs: float, noise: float, max_modes: int):
+def _searched(y, filled, good, first: int, last: int, period: float, fs: float, noise: float, max_modes: int,
+              against: int | None = None):
     """(release, model) from the release in [first, last] where the held model of one damped
     mode fits best with its rates profiled (``hold.release_search`` over the envelope's band,
     on the window from half a ``period`` before to HOLD_WINDOW periods after), the
     model selected from there (started from those rates) and the release moved where that
-    model's held model fits (``_held``); None if there is no such release or no model."""
+    model's held model fits (``_held``); None if there is no such release or no model, or if
+    it fits no better than the release ``against`` (its rates profiled there) by SEARCH_GAIN."""
     lo, hi = int(max(0, first - period / 2)), int(min(y.size, last + HOLD_WINDOW * period))
     if not good[lo:hi].all():
         return None
     found = release_search(filled, lo, hi, first, last, fs, ENVELOPE_BAND_HZ)
     if found is None:
         return None
+    if against is not None:
+        there = release_search(filled, lo, hi, against, against, fs, ENVELOPE_BAND_HZ)
+        if there is not None and found.gain(there) < SEARCH_GAIN:
+            return None
     f = found.omega_d / (2 * math.pi)
     return _release(y, filled, good, found.index, found.index, fs / f, f, fs, noise, max_modes,
                     seed=(found.sigma, found.omega_d))
@@ -805,6 +819,17 @@ def _as_good(fit, before) -> bool:
     samples the decay does not explain (a step before it, where the premise of a hold, a
     continuous position, fails) makes them larger."""
     return fit.noise.innovation_std <= HOLD_NOISE * before.noise.innovation_std
+
+
+def _moving_before(y: np.ndarray, release: int, period: float) -> bool:
+    """Whether the half period before ``release`` spreads MOVING_BEFORE times more than the
+    period after it: a first swing left out of the decay (a heavy decay whose release was
+    found late, its model from there the limit cycle that follows it). A hold before a
+    release spreads by the noise only, a piston plucked while it swings about as much as after."""
+    lo, hi = int(max(0, release - period / 2)), int(min(y.size, release + period))
+    if release - lo < 4 or hi - release < 4:
+        return False
+    return bool(np.std(y[lo:release]) > MOVING_BEFORE * np.std(y[release:hi]))
 
 
 def _after_the_hold(y: np.ndarray, lo: int, hi: int, period: float, noise: float) -> int:

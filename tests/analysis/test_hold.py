@@ -210,3 +210,22 @@ def test_heavy_decay_at_20_db_from_the_searched_release(k, event, before):
     assert "failed" not in out, (before, out)
     assert abs(out["zeta"] - 0.5) < 3 * out["zeta_se"]
     assert abs(out["fn"] - 24.0) < 3 * out["fn_se"]
+
+
+@pytest.mark.parametrize("k", [1, 67])
+def test_a_release_that_left_out_the_first_swing_is_searched_again(k):
+    """Grid trials of the cell zeta 0.5, 5.6 Hz, 20 dB, white, into a 10 % limit cycle (no
+    event): the change point put the release 72-83 samples (nearly half a period) late, after
+    the decay's first swing, and its model was the limit cycle: a `decay` of zeta 0.0007 +-
+    0.0013 (390 standard errors off) or 0.0023 +- 0.0013. The half period before that release
+    spreads more than the period after it; the searched release fits better by far, and from
+    it the decay and the cycle are found."""
+    from accuracy_bench import trial
+
+    cell = dict(zeta=0.5, fn=5.6, snr=20, noise="white", drift=0.0, lc=0.1)
+    bench, rec = trial(cell, k)
+    out = bench.run_fpse(rec, with_event=False)
+    assert out["regime"] == "decay_to_limit_cycle"
+    assert abs(out["discarded"]) <= 3
+    assert abs(out["zeta"] - 0.5) < 3 * out["zeta_se"]
+    assert abs(out["fn"] - 5.6) < 3 * out["fn_se"]

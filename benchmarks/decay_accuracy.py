@@ -176,7 +176,8 @@ def run_fpse(rec: dict, with_event: bool) -> dict:
         return {"failed": out.get("error") or "no decay", "regime": out.get("regime")}
     first = next((s["decay"] for s in out["segments"] if s.get("decay")), d)
     return {"zeta": d["zeta"], "zeta_se": d["zeta_stderr"], "fn": d["fn_hz"], "fn_se": d["fn_stderr_hz"],
-            "regime": out["regime"], "event": with_event, "discarded": (first["release"]["time_s"] - rec["release_s"]) * FS}
+            "regime": out["regime"], "event": with_event, "discarded": (first["release"]["time_s"] - rec["release_s"]) * FS,
+            "searched": first["release"]["from"].startswith("held model")}
 
 
 def run_lmfit(rec: dict) -> dict:
@@ -329,6 +330,7 @@ def _stats(rows: list[dict], cell: dict, crb) -> dict:
         out["wrong_regime"] = sum(1 for r in rows if r.get("regime") != want)
         out["regimes"] = sorted({str(r.get("regime")) for r in rows if r.get("regime") != want})
     disc = [r["discarded"] for r in ok if "discarded" in r]
+    out["searched"] = sum(1 for r in ok if r.get("searched"))  # releases searched with the rates (identify)
     out["discarded_median"] = float(np.median(disc)) if disc else None
     out["discarded_max"] = float(np.max(np.abs(disc))) if disc else None
     for q, bound in (("zeta", crb[0]), ("fn", crb[1])):

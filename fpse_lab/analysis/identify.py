@@ -649,7 +649,7 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
     lo = _after_the_hold(filled, max(0, int(min(first_swing, safe) - 1.5 * longest)), safe, period, noise)
     found = _searched(y, filled, good, lo, safe, longest, fs / q, noise, max_modes, against)
     try:
-        searched = found and analysed(*found, "held model over the first swing, its rates profiled (no model after it)")
+        searched = found and analysed(*found, "held model over the first swing, its rates profiled")
     except NotIdentifiable:
         searched = None
     if searched and searched[0][0].method == "least_squares":

@@ -565,10 +565,10 @@ def _classify(env: Envelope, pa: int, pb: int, onset: str) -> list[Segment]:
     period = 1.0 / f if f > 0 else math.inf
     out = []
 
-    def seg(i, j, regime, amplitude):
+    def seg(i, j, regime, amplitude, points=3):
         # a heavily damped decay stands above the noise for less than a period (zeta 0.5: its
         # amplitude falls 36-fold in one); the fit then uses the record up to the next piece
-        shortest = max(0.25 * period, 3 / env.rate_hz) if regime == "decay" else period
+        shortest = max(0.25 * period, points / env.rate_hz) if regime == "decay" else period
         if (j - i) / env.rate_hz < shortest or amplitude < ON * env.floor:
             return  # a precursor of the next pluck or a dip between modes, not an oscillation
         slope, se = _log_slope(t[i:j], a[i:j])
@@ -596,7 +596,9 @@ def _classify(env: Envelope, pa: int, pb: int, onset: str) -> list[Segment]:
     if change < -math.log(1.1) or settles:
         # the release is the envelope's peak (a hold before it is a lower plateau)
         peak = reach + int(np.argmax(a[reach:last + 1]))
-        seg(peak, a.size, "decay", a[peak])
+        # alone in its piece, two points from its peak on (zeta 0.31 at 24 Hz and 20 dB: above
+        # the noise for 40 ms, 4 points of the envelope, its peak the third)
+        seg(peak, a.size, "decay", a[peak], points=3 if out else 2)
     elif change > math.log(1.1) and not out:
         seg(reach, a.size, "growing", a[-1])
     elif t[-1] - t[reach] >= 3 * period:

@@ -312,3 +312,18 @@ def test_slow_decay_released_near_its_extreme_is_released_there():
     out = bench.run_fpse(rec, with_event=False)
     assert abs(out["discarded"]) <= 3
     assert abs(out["zeta"] - 0.31) < 3 * out["zeta_se"]
+
+
+def test_a_decay_above_the_noise_for_two_envelope_points_is_a_segment():
+    """Trial 14 of the accuracy grid's cell zeta 0.31, 24 Hz, 20 dB, AR(1) (the pluck event):
+    the decay is above the noise for 40 ms, four points of the envelope with its peak the
+    third, and a decay segment needed three from its peak: "the record (2.3 s) is too short
+    for one period of its oscillation". Alone in its piece, two points make the segment."""
+    from accuracy_bench import trial
+
+    cell = dict(zeta=0.31, fn=24.0, snr=20, noise="ar1", drift=0.0, lc=0.0)
+    bench, rec = trial(cell, 14)
+    out = bench.run_fpse(rec, with_event=True)
+    assert "failed" not in out, out
+    assert abs(out["zeta"] - 0.31) < 3 * out["zeta_se"]
+    assert abs(out["fn"] - 24.0) < 3 * out["fn_se"]

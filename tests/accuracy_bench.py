@@ -32,3 +32,15 @@ def trial(cell: dict, k: int) -> tuple:
     for _ in range(k + 1):
         rec = bench.make_record(cell, rng)
     return bench, rec
+
+
+def identified(cell: dict, k: int, event: bool, within: float = 3.0) -> dict:
+    """Trial ``k`` of ``cell`` through identify (``run_fpse``, the pluck event given if
+    ``event``), asserted identified with zeta and f_n within ``within`` of their standard
+    errors of the truth; its row."""
+    bench, rec = trial(cell, k)
+    out = bench.run_fpse(rec, with_event=event)
+    assert "failed" not in out, out
+    assert abs(out["zeta"] - cell["zeta"]) < within * out["zeta_se"], out
+    assert abs(out["fn"] - cell["fn"]) < within * out["fn_se"], out
+    return out

@@ -90,14 +90,10 @@ def test_release_of_a_grid_trial_the_change_point_put_early():
     """Trial 1 of the accuracy grid's cell zeta 0.5, 24 Hz, 40 dB, AR(1) noise (no event): the
     change point put the release 10 samples early (hold samples in the fit: zeta 0.435 +-
     0.005, 14 standard errors off). Through identify, the release is now the true one."""
-    from accuracy_bench import trial
+    from accuracy_bench import identified
 
-    cell = dict(zeta=0.5, fn=24.0, snr=40, noise="ar1", drift=0.0, lc=0.0)
-    bench, rec = trial(cell, 1)
-    out = bench.run_fpse(rec, with_event=False)
+    out = identified(dict(zeta=0.5, fn=24.0, snr=40, noise="ar1", drift=0.0, lc=0.0), 1, event=False)
     assert out["discarded"] == 0
-    assert abs(out["zeta"] - 0.5) < 3 * out["zeta_se"]
-    assert abs(out["fn"] - 24.0) < 3 * out["fn_se"]
 
 
 def test_a_fast_mode_extrapolated_back_does_not_break_the_profile():
@@ -124,14 +120,9 @@ def test_heavy_decay_at_20_db_peak_region_from_its_loud_part():
     "outside the spectral peak" and the decay refused. The region is now that of the record's
     loud part, and of the record from the release (not the first model's, from after the
     decay was over)."""
-    from accuracy_bench import trial
+    from accuracy_bench import identified
 
-    cell = dict(zeta=0.5, fn=24.0, snr=20, noise="white", drift=0.0, lc=0.0)
-    bench, rec = trial(cell, 0)
-    out = bench.run_fpse(rec, with_event=True)
-    assert "failed" not in out, out
-    assert abs(out["zeta"] - 0.5) < 3 * out["zeta_se"]
-    assert abs(out["fn"] - 24.0) < 3 * out["fn_se"]
+    identified(dict(zeta=0.5, fn=24.0, snr=20, noise="white", drift=0.0, lc=0.0), 0, event=True)
 
 
 def test_a_decay_that_starts_with_a_jump_keeps_its_release():
@@ -165,13 +156,9 @@ def test_release_search_frequency_from_the_hold_end_only_where_the_peak_is_no_no
     of 262 samples and found no decay above the noise). From the hold's end the peak is the
     decay's, but at 20 dB a peak of a period of decay may be noise (43.5 Hz for 5.6 Hz): it
     counts only where it stands 20 noise powers above its bin."""
-    from accuracy_bench import trial
+    from accuracy_bench import identified
 
-    bench, rec = trial(cell, k)
-    out = bench.run_fpse(rec, with_event=k % 2 == 0)
-    assert "failed" not in out, out
-    assert abs(out["zeta"] - cell["zeta"]) < 3 * out["zeta_se"]
-    assert abs(out["fn"] - cell["fn"]) < 3 * out["fn_se"]
+    identified(cell, k, event=k % 2 == 0)
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -202,14 +189,9 @@ def test_heavy_decay_at_20_db_from_the_searched_release(k, event, before):
     """Grid trials of the cell zeta 0.5, 24 Hz, 20 dB, white: the change point's model, from
     after the first swing, was the noise's, and the decay refused or the biased half-power
     chosen. From the release the held model finds with its rates profiled, least squares."""
-    from accuracy_bench import trial
+    from accuracy_bench import identified
 
-    cell = dict(zeta=0.5, fn=24.0, snr=20, noise="white", drift=0.0, lc=0.0)
-    bench, rec = trial(cell, k)
-    out = bench.run_fpse(rec, with_event=event)
-    assert "failed" not in out, (before, out)
-    assert abs(out["zeta"] - 0.5) < 3 * out["zeta_se"]
-    assert abs(out["fn"] - 24.0) < 3 * out["fn_se"]
+    identified(dict(zeta=0.5, fn=24.0, snr=20, noise="white", drift=0.0, lc=0.0), k, event=event)
 
 
 @pytest.mark.parametrize("k", [1, 67])
@@ -220,12 +202,8 @@ def test_a_release_that_left_out_the_first_swing_is_searched_again(k):
     0.0013 (390 standard errors off) or 0.0023 +- 0.0013. The half period before that release
     spreads more than the period after it; the searched release fits better by far, and from
     it the decay and the cycle are found."""
-    from accuracy_bench import trial
+    from accuracy_bench import identified
 
-    cell = dict(zeta=0.5, fn=5.6, snr=20, noise="white", drift=0.0, lc=0.1)
-    bench, rec = trial(cell, k)
-    out = bench.run_fpse(rec, with_event=False)
+    out = identified(dict(zeta=0.5, fn=5.6, snr=20, noise="white", drift=0.0, lc=0.1), k, event=False)
     assert out["regime"] == "decay_to_limit_cycle"
     assert abs(out["discarded"]) <= 3
-    assert abs(out["zeta"] - 0.5) < 3 * out["zeta_se"]
-    assert abs(out["fn"] - 5.6) < 3 * out["fn_se"]

@@ -319,11 +319,6 @@ def test_a_decay_above_the_noise_for_two_envelope_points_is_a_segment():
     the decay is above the noise for 40 ms, four points of the envelope with its peak the
     third, and a decay segment needed three from its peak: "the record (2.3 s) is too short
     for one period of its oscillation". Alone in its piece, two points make the segment."""
-    from accuracy_bench import trial
+    from accuracy_bench import identified
 
-    cell = dict(zeta=0.31, fn=24.0, snr=20, noise="ar1", drift=0.0, lc=0.0)
-    bench, rec = trial(cell, 14)
-    out = bench.run_fpse(rec, with_event=True)
-    assert "failed" not in out, out
-    assert abs(out["zeta"] - 0.31) < 3 * out["zeta_se"]
-    assert abs(out["fn"] - 24.0) < 3 * out["fn_se"]
+    identified(dict(zeta=0.31, fn=24.0, snr=20, noise="ar1", drift=0.0, lc=0.0), 14, event=True)

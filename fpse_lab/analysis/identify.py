@@ -67,6 +67,7 @@ MAX_DECAY_TIME_CONSTANTS = 10  # of the envelope: how long a decay record is rea
 MAX_DECAY_PERIODS = 60  # ... or this many periods, whichever is longer
 RELEASE_PASSES = 3
 RELEASE_TOLERANCE = 0.01  # of a period: where the release stops being looked for again
+HOLD_PASSES = 10  # of the held model: a release far off moves a few samples a pass (the rates refitted between)
 HOLD_REACH = 0.5  # of a period: how far the held model may move the change point's release
 HOLD_WINDOW = 3.0  # periods after the release the held model is fitted on
 HOLD_HEAD = 16  # samples a hold lasts at least (``_hold_end``)
@@ -790,9 +791,9 @@ def _held(y: np.ndarray, good: np.ndarray, at: int, dm, period: float, fs: float
     periods after) if it fits significantly better there (its likelihood ratio, the profile
     cost's drop in noise variances, above HOLD_GAIN) and the model refitted from there fits its
     record about as well (``_as_good``); again until it moves by less than RELEASE_TOLERANCE of
-    a period (RELEASE_PASSES at most). Unchanged where the window holds no hold or a NaN."""
+    a period (HOLD_PASSES at most). Unchanged where the window holds no hold or a NaN."""
     reach = int(max(4, HOLD_REACH * period))
-    for _ in range(RELEASE_PASSES):
+    for _ in range(HOLD_PASSES):
         lo, hi = max(0, at - reach - 1), int(min(y.size, at + reach + HOLD_WINDOW * period))
         if dm.fit is None or not good[lo:hi].all():
             break

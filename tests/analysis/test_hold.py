@@ -207,3 +207,15 @@ def test_a_release_that_left_out_the_first_swing_is_searched_again(k):
     out = identified(dict(zeta=0.5, fn=5.6, snr=20, noise="white", drift=0.0, lc=0.1), k, event=False)
     assert out["regime"] == "decay_to_limit_cycle"
     assert abs(out["discarded"]) <= 3
+
+
+def test_a_release_far_off_is_moved_until_the_held_model_stops_moving_it():
+    """Trial 77 of the grid's cell zeta 0.5, 24 Hz, 40 dB, AR(1), into a 10 % limit cycle (no
+    event): the change point put the release 18 samples early; with the rates of a model
+    fitted there (pulled by the hold's samples) the held model moved it 3 samples a pass, and
+    after 3 passes, 9 samples early, a second, fast mode took the rest of the hold: zeta
+    0.404 +- 0.005, 19.6 standard errors off. It now moves until it stops."""
+    from accuracy_bench import identified
+
+    out = identified(dict(zeta=0.5, fn=24.0, snr=40, noise="ar1", drift=0.0, lc=0.1), 77, event=False)
+    assert abs(out["discarded"]) <= 3

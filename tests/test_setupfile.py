@@ -1,5 +1,6 @@
 """Setup files: physical, bounded, and every error one line at the line of the bad value."""
 
+import errno
 import math
 import os
 import re
@@ -11,12 +12,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from hypothesis import example, given
+from hypothesis import strategies as st
 
 from fpse_lab.cli import main
 from fpse_lab.errors import UserError
 from fpse_lab.setupfile import (
-    MAX_HOT_END_C, MAX_SAMPLE_RATE_HZ, MAX_SETUP_BYTES, SERIAL_BITS_PER_SAMPLE, Setup, check_simulation, load_setup,
-    parse_setup,
+    MAX_HOT_END_C, MAX_SAMPLE_RATE_HZ, MAX_SETUP_BYTES, MAX_YAML_DEPTH, MAX_YAML_NODES, SERIAL_BITS_PER_SAMPLE, Setup,
+    check_simulation, load_setup, parse_setup, read_setup_text,
 )
 
 ROOT = Path(__file__).parents[1]
@@ -230,6 +233,26 @@ def test_error_messages_quote_only_an_excerpt():
     assert "tec.dialect" in message and len(message) < 300
 
 
+def test_a_quoted_value_is_cut_to_an_excerpt_of_60_characters_at_most():
+    """Four strings of 50 characters: their repr is ~170 characters; the message quotes its start and marks the cut."""
+    value = "[" + ", ".join(letter * 50 for letter in "abcd") + "]"
+    message = refused(edit("  dialect: arroyo", f"  dialect: {value}"))
+    quoted = message.split(", got ", 1)[1]
+    assert quoted.startswith("['aaaa") and quoted.endswith("...") and len(quoted) <= 60
+
+
+@given(st.text(max_size=300), st.integers(min_value=3, max_value=200))
+@example("x" * 40, 40)
+def test_a_text_that_fits_is_kept_whole_and_a_longer_one_cut_to_fit_and_marked(text, n):
+    from fpse_lab.setupfile import _cut
+
+    cut = _cut(text, n)
+    if len(text) <= n:
+        assert cut == text
+    else:
+        assert len(cut) == n and cut.endswith("...") and text.startswith(cut[:-3])
+
+
 # --------------------------------------------------------------------------- the file itself
 
 def fast(fun, limit_s=5.0):
@@ -302,6 +325,127 @@ def test_load_setup_returns_the_verbatim_text(tmp_path):
     assert setup.name == "config2" and text == TEXT.replace("\n", "\r\n")
 
 
+def test_nesting_is_bounded_at_max_yaml_depth_levels():
+    """Every value on the way down is a level (config2: the file, engine, displacer, magnet, radius_m: 5 levels);
+    "name:" in the file's mapping and 63 lists in each other are 64 levels, YAML like any other.
+    """
+    assert "nested" not in refused("name: " + "[" * 63 + "]" * 63)
+    assert refused("name: " + "[" * 64 + "]" * 64) == (  # pointed at the bracket that opens level 65
+        f"s.yaml:1:{len('name: ') + 64}: not valid YAML: nested more than {MAX_YAML_DEPTH} levels deep")
+
+
+def test_nesting_through_aliases_is_bounded_the_same_once_they_are_expanded():
+    """An alias counts as the value it stands for: 64 levels once expanded are YAML, 65 are not."""
+    deep = "a: &a " + "[" * 31 + "]" * 31 + "\n"  # a's lists are levels 2 .. 32
+    assert "nested" not in refused(deep + "b: " + "[" * 32 + "*a" + "]" * 32 + "\n")  # 1 + 32 + 31 = 64 levels
+    message = refused(deep + "b: " + "[" * 33 + "*a" + "]" * 33 + "\n")
+    assert re.fullmatch(rf"s\.yaml:\d+:\d+: not valid YAML: nested more than {MAX_YAML_DEPTH} levels deep once its "
+                        r"aliases are expanded", message), message
+
+
+def test_a_document_has_at_most_max_yaml_nodes_values_once_its_aliases_are_expanded():
+    """Every key and value counts: the file 1, a 1 + 1 + 100, b 1 + 1 + 989 x 101, c 1 + 1 + n: 99,996 + n."""
+    def text(n):
+        return (f"a: &a [{', '.join(['x'] * 100)}]\nb: [{', '.join(['*a'] * 989)}]\n"
+                f"c: [{', '.join(['y'] * n)}]\n")
+
+    assert "values" not in refused(text(MAX_YAML_NODES - 99_996))
+    message = refused(text(MAX_YAML_NODES - 99_995))
+    assert re.fullmatch(rf"s\.yaml:\d+:\d+: not valid YAML: more than {MAX_YAML_NODES} values once its aliases are "
+                        r"expanded", message), message
+
+
+def test_a_repeated_key_is_pointed_at_where_it_is_repeated():
+    """PyYAML would keep the last of two keys silently; the error points at the second and names the first's line."""
+    text = TEXT + "\nname: again\n"
+    assert refused(text) == (f"s.yaml:{line_of(text, 'name: again')}:1: not valid YAML: duplicate key 'name' "
+                             f"(first at line {line_of(TEXT, 'name: config2')})")
+
+
+def test_yaml_merge_keys_share_values_and_are_not_repeated_keys():
+    """The piston's magnet is the displacer's, merged in (two merge keys in a mapping are two merges, not a repeated
+    key)."""
+    magnet = "magnet: {flux_density_t: 1.32, radius_m: 0.0254, thickness_m: 0.003175, convention: thesis}"
+    text = TEXT.replace(magnet, "magnet: &magnet " + magnet.removeprefix("magnet: "), 1)
+    text = edit(magnet, "magnet: {<<: *magnet, <<: {strength_factor: 1.0}}", text)
+    setup = parse_setup(text)
+    assert setup.engine.piston.magnet == setup.engine.displacer.magnet
+
+
+@pytest.mark.parametrize("text, message", [
+    ("a: &a [*a]\n", "h.yaml:1:4: not valid YAML: an alias refers to a value that contains it (a recursive structure)"),
+    ("? [a, b]\n: 1\n", "h.yaml:1:3: not valid YAML: found unhashable key"),  # a key that is a list
+    ("name: bell\x07\n", "h.yaml: not valid YAML: unacceptable character #x0007: special characters are not allowed "
+                          "(character 11 of the file)"),  # the bell is the 11th character
+    ("", "h.yaml: a setup must be a mapping of keys, got an empty file"),
+])
+def test_text_that_is_not_a_setups_yaml_says_what_and_where(text, message):
+    """What is wrong, and where when YAML can tell: the line and column, or the character's place in the file."""
+    assert refused(text, "h.yaml") == message
+
+
+def test_an_integer_too_long_to_read_is_refused_saying_so():
+    """Python refuses to read an integer of more than 4300 digits; the message passes on why."""
+    message = refused("duration_s: " + "9" * 5000 + "\n")
+    assert message.startswith("s.yaml: not a valid setup value: ") and "value has 5000 digits" in message
+
+
+def test_setup_text_is_at_most_max_setup_bytes_characters():
+    """At the bound the text goes on to be read as YAML (here the bell at its start is what is wrong with it)."""
+    assert "unacceptable character" in refused("\x07" + "#" * (MAX_SETUP_BYTES - 1))
+    assert refused("\x07" + "#" * MAX_SETUP_BYTES) == (
+        f"s.yaml: {MAX_SETUP_BYTES + 1} characters; a setup file is at most {MAX_SETUP_BYTES} bytes")
+
+
+def test_a_setup_file_is_at_most_max_setup_bytes(tmp_path):
+    """A file of exactly MAX_SETUP_BYTES is read whole; one byte more is refused."""
+    path = tmp_path / "full.yaml"
+    path.write_bytes(b"#" * MAX_SETUP_BYTES)
+    assert len(read_setup_text(path)) == MAX_SETUP_BYTES
+    path.write_bytes(b"#" * (MAX_SETUP_BYTES + 1))
+    with pytest.raises(UserError, match="larger than 1048576 bytes"):
+        read_setup_text(path)
+
+
+def test_a_huge_setup_file_is_refused_without_reading_it_into_memory(tmp_path):
+    """Only MAX_SETUP_BYTES + 1 bytes are read to know that a file is too large, not the whole file."""
+    huge = tmp_path / "huge.yaml"
+    with open(huge, "wb") as fh:
+        fh.truncate(64 * MAX_SETUP_BYTES)  # 64 MiB of holes: no disk used
+    tracemalloc.start()
+    try:
+        result = _catch(lambda: load_setup(huge))
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert isinstance(result, UserError) and "larger than" in str(result)
+    assert peak < 4 * MAX_SETUP_BYTES
+
+
+def test_reading_setup_files_leaves_no_file_open(tmp_path):
+    """The file descriptor opened without blocking is closed after the read (a long session loads many setups)."""
+    path = tmp_path / "rig.yaml"
+    path.write_text(TEXT)
+    before = len(os.listdir("/proc/self/fd"))
+    for _ in range(20):
+        read_setup_text(path)
+    assert len(os.listdir("/proc/self/fd")) <= before
+
+
+def test_a_path_that_cannot_be_opened_or_read_says_why(tmp_path):
+    """The system's reason, in its words, after the path: not the errno and the path again."""
+    rig = tmp_path / "rig.yaml"
+    rig.write_text(TEXT)
+    cases = [(rig / "x.yaml", os.strerror(errno.ENOTDIR)),  # a file taken for a folder
+             (tmp_path / ("x" * 300 + ".yaml"), os.strerror(errno.ENAMETOOLONG)),
+             (tmp_path / "a\x00b.yaml", "embedded null byte"),
+             (Path("/proc/self/mem"), os.strerror(errno.EIO))]  # a regular file whose first page cannot be read
+    for path, why in cases:
+        with pytest.raises(UserError) as info:
+            load_setup(path)
+        assert str(info.value) == f"{path}: cannot read setup file: {why}"
+
+
 # --------------------------------------------------------------------------- before a simulation
 
 @pytest.mark.parametrize("config", ["config1", "config2", "config3"])
@@ -348,6 +492,212 @@ def test_a_stiff_engine_is_refused_and_the_estimate_is_the_integrators():
             assert failure is None
             estimate = damping / 0.0210 / 6.0  # |lambda| = f_l / m_p for the overdamped mode, /6 per step
         assert 0.5 < steps / estimate < 2.0, (damping, steps, estimate)
+
+
+def step_estimate(message: str) -> float:
+    return float(re.search(r"about ([0-9.e+]+) integration steps", message).group(1))
+
+
+def test_the_runaway_refusal_is_the_one_the_docs_show():
+    """docs/robustness.md's example: the spring to raise, then the two gas-spring parameters that help most."""
+    text = edit("extra_stiffness_n_per_m: 0.0", "extra_stiffness_n_per_m: -1000")
+    line = line_of(text, "extra_stiffness_n_per_m: -1000")
+    column = text.splitlines()[line - 1].index("-1000") + 1  # at the value
+    said = ("engine.effective.extra_stiffness_n_per_m = -1000: the simulated engine has no equilibrium it returns to "
+            "(a mode leaves rest at 86 1/s, doubling every 0.0081 s); raise it, or raise engine.mean_pressure_pa = "
+            "101500, or raise engine.effective.gas_stiffness_factor = 0.295 (the stiffness of the magnets and the gas "
+            "must outweigh extra_stiffness_n_per_m)")
+    assert simulation_refused(text) == f"sim.yaml:{line}:{column}: {said}"
+    with pytest.raises(UserError) as info:  # no file named: the setup is the source, as for parse_setup
+        check_simulation(parse_setup(text))
+    assert str(info.value) == f"<setup>: {said}"
+
+
+def test_a_stiff_engine_is_told_what_to_lower_and_what_to_raise():
+    """The overdamped mode's rate is f_l / m_p: lower the damping, or raise either of the piston's masses."""
+    text = edit("linear_damping_n_s_per_m: 1.49", "linear_damping_n_s_per_m: 1e4")
+    message = simulation_refused(edit("    added_mass_kg: 0.1        # m_pa", "    added_mass_kg: 0.02", text))
+    assert ": engine.load.linear_damping_n_s_per_m = 10000: the simulated engine is too stiff to integrate" in message
+    assert message.endswith("; lower it, or raise engine.piston.added_mass_kg = 0.02, or raise engine.piston.mass_kg = "
+                            "0.001 (the simulated rig takes at most 20000)")
+
+
+def test_a_stiff_oscillation_is_estimated_at_its_frequency():
+    """A 1e5 N/m spring on the bare 1 g piston rings at |lambda| = sqrt(k / m) ~ 1e4 1/s: |lambda| / 0.45 steps per
+    simulated second, over the budget; raise the mass, or lower the spring or the area the gas spring acts on.
+    """
+    from fpse_lab.model import engine
+
+    text = edit("extra_stiffness_n_per_m: 0.0", "extra_stiffness_n_per_m: 1e5")
+    text = edit("    added_mass_kg: 0.1        # m_pa", "    added_mass_kg: 0.0", text)
+    message = simulation_refused(text)
+    p = engine.engine_params(parse_setup(text).engine, hot_temperature_k=315.0 + 273.15)
+    assert step_estimate(message) == pytest.approx(math.sqrt(engine.linear_stiffness(p)[1, 1] / p.m_p) / 0.45, rel=0.01)
+    assert message.startswith(f"sim.yaml:{line_of(text, 'mass_kg: 0.001            # m_p')}:")
+    assert message.endswith(": engine.piston.mass_kg = 0.001: the simulated engine is too stiff to integrate in time: "
+                            "its fastest motion needs about 2.22e+04 integration steps per simulated second; raise it, "
+                            "or lower engine.effective.extra_stiffness_n_per_m = 100000, or lower "
+                            "engine.piston.diameter_m = 0.035 (the simulated rig takes at most 20000)")
+    half = edit("extra_stiffness_n_per_m: 1e5", "extra_stiffness_n_per_m: 5e4", text)  # 0.71 x the rate: 15,700
+    assert check_simulation(parse_setup(half)) is None
+
+
+def test_cubic_damping_is_estimated_at_the_largest_pluck():
+    """f_c x_p^2 damps the piston where it is: 1e9 N s/m^3 at 4 mm is 16,000 N s/m on 0.101 kg, an overdamped
+    rate of 158,000 1/s, / 6 = 26,400 steps per simulated second; at the plucks' 2 mm a quarter of that.
+    """
+    text = edit("cubic_damping_n_s_per_m3: 0.0", "cubic_damping_n_s_per_m3: 1e9")
+    assert check_simulation(parse_setup(text)) is None
+    pluck = "- {time_s: 1.0, amplitude_m: 0.002}"
+    for bigger in (edit(pluck, "- {time_s: 1.0, amplitude_m: 0.004}", text),  # a pluck of the plain recording
+                   text + "\nprofile:\n  - {step: pluck, amplitude_m: -0.004}\n"):  # or a pluck step of the profile
+        message = simulation_refused(bigger)
+        assert ": engine.load.cubic_damping_n_s_per_m3 = 1e+09: the simulated engine is too stiff" in message
+        assert step_estimate(message) == pytest.approx(1e9 * 0.004**2 / 0.101 / 6.0, rel=0.02)
+
+
+def weak_magnet(who: str, text: str = TEXT) -> str:
+    """``text`` with the ``who`` magnets weakened to float their piston at a 2.1 mm gap (eq. 4.4)."""
+    head, tail = text.split("  piston:\n")
+    strong = "magnet: {flux_density_t: 1.32,"
+    weak = "magnet: {flux_density_t: 0.01, strength_factor: 0.06,"
+    if who == "displacer":
+        return edit(strong, weak, head) + "  piston:\n" + tail
+    return head + "  piston:\n" + edit(strong, weak, tail)
+
+
+@pytest.mark.parametrize("who", ["piston", "displacer"])
+def test_a_pluck_that_nearly_closes_a_magnet_gap_is_refused(who):
+    """Magnets that float their piston at 2.15 mm: a 2 mm pluck nearly closes the gap, a 1 mm one does not."""
+    from fpse_lab.model import engine
+
+    p = engine.engine_params(parse_setup(weak_magnet(who)).engine)
+    assert 2.05e-3 < (p.z_p0 if who == "piston" else p.z_d0) < 2.2e-3
+    one_mm = TEXT.replace("amplitude_m: 0.002}", "amplitude_m: 0.001}")  # both plucks
+    assert check_simulation(parse_setup(weak_magnet(who, one_mm))) is None
+    message = simulation_refused(weak_magnet(who))
+    assert ("a displacement of 2 mm nearly closes a magnet gap or the working-gas volume (the engine's equations are "
+            "singular there)") in message and message.endswith("(the run's plucks must stay well inside both)")
+    assert f"raise engine.{who}.magnet.flux_density_t = 0.01" in message  # a stronger magnet floats it higher
+
+
+ROD = ("  effective:", "  rod: {diameter_m: 0.0002}\n  effective:")  # a 0.2 mm rod: config2 self-excites over ~450 K
+
+
+def long_chart(text: str = TEXT) -> str:
+    """``text`` with the probe's chart out to a 40 mm gap: from the 6 mm standoff the target can move 34 mm."""
+    text = edit("0.014, 0.016]", "0.014, 0.016, 0.02, 0.03, 0.04]", text)
+    return edit("0.2040, 0.1562]", "0.2040, 0.1562, 0.11, 0.06, 0.04]", text)
+
+
+def test_a_self_exciting_engine_is_checked_over_the_probes_whole_range():
+    """docs/robustness.md: for a self-exciting engine the probe's whole range must stay clear of the singularities;
+    34 mm nearly closes the working gas (|a| + |b| = 27 1/m at 315 C), the plucks' 2 mm do not.
+    """
+    assert check_simulation(parse_setup(long_chart())) is None  # it decays: what matters is the 2 mm pluck
+    message = simulation_refused(long_chart(edit(*ROD)))
+    assert ("a displacement of 34 mm nearly closes a magnet gap or the working-gas volume (the engine's equations are "
+            "singular there)") in message and message.endswith("(the run's plucks must stay well inside both)")
+    assert "raise engine.compression_volume_m3 = 0.0002007" in message  # more gas, farther from closing
+    # the step estimate too: 2e8 N s/m^3 at 10 mm (the chart's far end) is 20,000 N s/m on 0.101 kg, / 6 = 33,000
+    # steps per simulated second; the decaying engine stays at its 2 mm plucks (1,300)
+    damped = edit("cubic_damping_n_s_per_m3: 0.0", "cubic_damping_n_s_per_m3: 2e8")
+    assert check_simulation(parse_setup(damped)) is None
+    message = simulation_refused(edit(*ROD, damped))
+    assert "too stiff" in message and step_estimate(message) == pytest.approx(2e8 * 0.010**2 / 0.101 / 6.0, rel=0.02)
+
+
+def test_a_self_exciting_engine_grows_from_an_equilibrium_and_is_simulated():
+    """A 2 mm rod: config2's oscillation grows from rest at ~0.6 1/s, a complex pair; no real eigenvalue leaves rest,
+    so it is no runaway."""
+    from fpse_lab.model import engine, linear
+
+    text = edit("  effective:", "  rod: {diameter_m: 0.002}\n  effective:")
+    assert linear.growth_rate(engine.engine_params(parse_setup(text).engine, hot_temperature_k=315.0 + 273.15)) > 0.3
+    assert check_simulation(parse_setup(text)) is None
+
+
+def test_a_runaway_the_gas_drives_is_refused_and_the_drive_blamed():
+    """A 10 mm rod: the gas drive outgrows the springs and two real eigenvalues leave rest (the largest 18.4 1/s)."""
+    from fpse_lab.model import engine, linear
+
+    text = edit("  effective:", "  rod: {diameter_m: 0.01}\n  effective:")
+    lam = np.linalg.eigvals(linear.jacobian(engine.engine_params(parse_setup(text).engine, hot_temperature_k=588.15)))
+    rate = lam[lam.imag == 0].real.max()
+    message = simulation_refused(text)
+    assert f"the simulated engine has no equilibrium it returns to (a mode leaves rest at {rate:.3g} 1/s" in message
+    assert "lower engine.mean_pressure_pa = 101500" in message  # less gas, less drive
+
+
+def test_the_simulated_engine_runs_at_the_temperatures_the_tec_sets():
+    """With the simulated TEC the hot end is at the setpoint, every ramp target and the start temperature;
+    engine.hot_temperature_k is for runs without a TEC. Below about 450 K the rod engine decays.
+    """
+    hot = long_chart(edit(*ROD))
+    cold = edit("setpoint_c: 315.0", "setpoint_c: 100.0", hot)
+    assert check_simulation(parse_setup(cold)) is None
+    assert check_simulation(parse_setup(edit("hot_temperature_k: 588.0", "hot_temperature_k: 10000", cold))) is None
+    for text in (edit("hot_temperature_k: 588.0", "hot_temperature_k: 300", hot),
+                 cold + "\nprofile:\n  - {step: ramp, to_c: 315, rate_c_per_min: 10}\n",
+                 edit("ambient_c: 25.0,", "ambient_c: 25.0, initial_c: 315.0,", cold)):
+        assert "a displacement of 34 mm nearly closes" in simulation_refused(text)
+    # nor does it change any other refusal: a runaway (a spring's, the gas drive's), a gas spring too stiff to
+    # integrate (P_m = 1e8 Pa on the bare piston), a cooler channel too narrow (1e-6 m^2)
+    stiff_gas = edit("mean_pressure_pa: 101500", "mean_pressure_pa: 1e8",
+                     edit("    added_mass_kg: 0.1        # m_pa", "    added_mass_kg: 0.0"))
+    for text in (edit("extra_stiffness_n_per_m: 0.0", "extra_stiffness_n_per_m: -1000"),
+                 edit("  effective:", "  rod: {diameter_m: 0.01}\n  effective:"), stiff_gas,
+                 edit("flow_area_m2: 0.017671", "flow_area_m2: 1.0e-6")):
+        elsewhere = edit("hot_temperature_k: 588.0", "hot_temperature_k: 10000", text)
+        assert simulation_refused(elsewhere) == simulation_refused(text)
+    # a real controller: the check knows only engine.hot_temperature_k
+    real = edit("  backend: sim\n  dialect: arroyo", "  backend: visa\n  dialect: arroyo", cold)
+    assert "a displacement of 34 mm nearly closes" in simulation_refused(real)
+    assert check_simulation(parse_setup(edit("hot_temperature_k: 588.0", "hot_temperature_k: 300", real))) is None
+
+
+def test_an_engine_whose_equations_cannot_be_evaluated_is_one_error_line():
+    """A setup changed in Python (model_copy(update=...) does not validate): a NaN pressure reaches the equations."""
+    setup = parse_setup(TEXT)
+    bad = setup.model_copy(update={"engine": setup.engine.model_copy(update={"mean_pressure_pa": math.nan})})
+    with pytest.raises(UserError) as info:
+        check_simulation(bad, None, "x.yaml")
+    assert str(info.value) == ("x.yaml: engine: the engine's equations cannot be evaluated with these values "
+                               "(LinAlgError: Array must not contain infs or NaNs); look for a value far from the lab "
+                               "setups'")
+
+
+def test_the_hot_end_temperatures_checked_span_the_run_and_no_more():
+    """From the coolest temperature of the run (here its start, initial_c) to the hottest (the setpoint)."""
+    from fpse_lab.setupfile import _hot_temperatures_k
+
+    assert _hot_temperatures_k(parse_setup(TEXT)) == [pytest.approx(315.0 + 273.15)]
+    text = edit("ambient_c: 25.0,", "ambient_c: 25.0, initial_c: 50.0,")
+    text += "\nprofile:\n  - {step: ramp, to_c: 200, rate_c_per_min: 10}\n"
+    temps = _hot_temperatures_k(parse_setup(text))
+    assert temps == sorted(temps) and len(temps) > 2
+    assert temps[0] == pytest.approx(50.0 + 273.15) and temps[-1] == pytest.approx(315.0 + 273.15)
+
+
+def test_the_probes_range_is_how_far_the_target_can_move_on_the_chart():
+    """The far side runs 2 .. 16 mm: from a 6 mm standoff the target can move 10 mm out, from 12.5 mm 10.5 mm in."""
+    from fpse_lab.setupfile import _probe_excursion_m
+
+    assert _probe_excursion_m(parse_setup(TEXT)) == pytest.approx(0.010)
+    assert _probe_excursion_m(parse_setup(edit("standoff_m: 0.006", "standoff_m: 0.0125"))) == pytest.approx(0.0105)
+    # a sheet in a file, read by the rig later: twice the standoff stands for the probe's range
+    table = TEXT[TEXT.index("    gap_m:"):TEXT.index("\n\ntec:")]
+    assert _probe_excursion_m(parse_setup(edit(table, "    file: sheet.csv"))) == pytest.approx(0.012)
+
+
+def test_the_step_estimate_linearises_the_engines_own_equations():
+    """Finite differences of model.engine's equations at rest: the analytic Jacobian of model.linear."""
+    from fpse_lab.model import engine, linear
+    from fpse_lab.setupfile import _jacobian
+
+    for text in (TEXT, edit(*ROD), edit("extra_stiffness_n_per_m: 0.0", "extra_stiffness_n_per_m: 1e5")):
+        p = engine.engine_params(parse_setup(text).engine)
+        assert np.allclose(_jacobian(engine.make_rhs(p), np.zeros(4)), linear.jacobian(p), rtol=1e-4, atol=1e-6)
 
 
 def test_record_refuses_an_unsimulable_setup_in_one_line(tmp_path, capsys):

@@ -12,9 +12,10 @@ Per channel:
 2. every decay starts at its release (``_release``): the change point between the hold (or
    nothing) and the decay's model extrapolated back from after the release, in the pluck
    event's window if the signal agrees with it, so the first swing belongs to the decay;
-   where the decay from there is refused or least squares cannot be chosen (a heavy decay at
-   low SNR, over before a model can be fitted after the release for sure), the release where
-   the held model of one mode fits with its rates profiled too (``_searched``);
+   where the decay from there is refused, least squares cannot be chosen, or its first swing
+   is left out (a heavy decay at low SNR, over before a model can be fitted after the release
+   for sure), the release where the held model of one mode fits with its rates profiled too
+   (``_searched``);
 3. the decay record (block-averaged, which leaves frequency and damping unchanged) gets its
    model (``methods.decay_model``: drift, limit cycle, modes and noise colour chosen by score
    and Wald tests) and ``analyze_decay`` (methods.py) the method and its reason; the other
@@ -637,7 +638,8 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
     try:
         parts, error = analysed(release, model, how), None
         if parts[0][0].method == "least_squares":
-            if not _moving_before(filled, release, fs / q / parts[0][0].chosen.fd_hz):
+            fd = parts[0][0].chosen.fd_hz
+            if not (fd > 0 and _moving_before(filled, release, fs / q / fd)):
                 return parts
             against = release  # the searched release only where it fits better
     except NotIdentifiable as exc:

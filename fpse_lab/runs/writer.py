@@ -107,8 +107,20 @@ def hold_signals():
 
 
 def _os_message(exc: BaseException) -> str:
-    """The operating system's words from an h5py write error (its messages run to several lines)."""
+    """The operating system's words from an h5py write error (its messages run to several lines).
+
+    The words are the system's own for the error number (``os.strerror``): HDF5 words the same
+    failure in more than one way ("Unable to extend file properly, ... error message = 'file too
+    large'" beside the driver's "error message = 'File too large'"), depending on which of its
+    writes hit the limit first."""
     text = str(exc)
+    number = getattr(exc, "errno", None)
+    if not number:
+        found = re.search(r"errno = (\d+)", text)
+        number = int(found.group(1)) if found else None
+    if number:
+        with contextlib.suppress(ValueError, OverflowError):
+            return os.strerror(number)
     found = re.search(r"error message = '([^']*)'", text)
     if found:
         return found.group(1)

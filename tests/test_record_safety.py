@@ -113,21 +113,6 @@ def test_a_real_write_error_is_a_failed_run_not_a_crash(limited_runs):
         assert f["channels/x_p"].shape[0] > 1000
 
 
-@pytest.mark.parametrize("exc", [
-    OSError(27, "Unable to extend file properly, errno = 27, error message = 'file too large' (file write failed: "
-                "time = Tue Dec 15 12:31:33 2026\n, filename = 'r8.h5', file descriptor = 3, errno = 27, "
-                "error message = 'File too large', buf = 0x55a738ede1a9, total write size = 2143)"),
-    RuntimeError("Unable to synchronously flush file (file write failed: time = Tue Dec 15 12:29:37 2026\n, "
-                 "filename = 'j2200.h5', file descriptor = 3, errno = 27, error message = 'File too large', buf = 0x1)"),
-])
-def test_a_write_error_is_named_in_the_systems_words_however_hdf5_words_it(exc):
-    """HDF5 words one full-file failure in several ways (texts seen under ``ulimit -f``; the first
-    one's lower-case 'file too large' made the run's message differ from run to run)."""
-    from fpse_lab.runs.writer import _os_message
-
-    assert _os_message(exc) == os.strerror(27)
-
-
 def test_a_heater_that_stays_on_fails_the_run_with_exit_1(tmp_path, capsys, monkeypatch):
     real = session_module.build_rig
 

@@ -1,4 +1,5 @@
 import json
+import os
 
 import h5py
 import numpy as np
@@ -8,7 +9,7 @@ from simrun import write_run
 
 from fpse_lab.errors import UserError
 from fpse_lab.runs.reader import Event, open_run
-from fpse_lab.runs.writer import DETAIL_BYTES, RunWriter, chunk_length
+from fpse_lab.runs.writer import DETAIL_BYTES, RunWriter, _os_message, chunk_length
 
 
 def test_round_trip_through_documents(finished_run):
@@ -231,3 +232,16 @@ def test_a_write_error_closes_the_file_without_another_write(tmp_path, monkeypat
         writer(simrun.blocks(4)[0])
     writer(simrun.stop_doc("failed", "I/O error"))  # ignored: the file takes no more writes
     assert not writer.finished and "fpse-lab recover" in writer.problem
+
+
+@pytest.mark.parametrize("exc", [
+    OSError(27, "Unable to extend file properly, errno = 27, error message = 'file too large' (file write failed: "
+                "time = Tue Dec 15 12:31:33 2026\n, filename = 'r8.h5', file descriptor = 3, errno = 27, "
+                "error message = 'File too large', buf = 0x55a738ede1a9, total write size = 2143)"),
+    RuntimeError("Unable to synchronously flush file (file write failed: time = Tue Dec 15 12:29:37 2026\n, "
+                 "filename = 'j2200.h5', file descriptor = 3, errno = 27, error message = 'File too large', buf = 0x1)"),
+])
+def test_a_write_error_is_named_in_the_systems_words_however_hdf5_words_it(exc):
+    """HDF5 words one full-file failure in several ways (texts seen under ``ulimit -f``; the first
+    one's lower-case 'file too large' made the run's message differ from run to run)."""
+    assert _os_message(exc) == os.strerror(27)

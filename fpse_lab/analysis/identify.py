@@ -781,7 +781,12 @@ def _checked(y: np.ndarray, good: np.ndarray, at: int, dm, period: float, fs: fl
             # it changed: the whole selection, and the release where that model holds
             checked = decay_model(None, fs, max_modes=max_modes, start=checked)
             if checked.fit is not None:
-                checked, at = _held(y, good, at, checked, period, fs, model_from)
+                moved, to = _held(y, good, at, checked, period, fs, model_from)
+                if to != at:  # a refit: its components tested again on its record (the regime's test)
+                    again = decay_model(None, fs, max_modes=max_modes, start=moved, rounds=1)
+                    moved = again if again.fit is not None and again.fit.structure == moved.fit.structure else \
+                        replace(moved, tests=checked.tests)
+                checked, at = moved, to
         return at, checked
     except NotIdentifiable:
         return at, dm

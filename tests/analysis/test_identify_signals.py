@@ -322,3 +322,19 @@ def test_a_decay_above_the_noise_for_two_envelope_points_is_a_segment():
     from accuracy_bench import identified
 
     identified(dict(zeta=0.31, fn=24.0, snr=20, noise="ar1", drift=0.0, lc=0.0), 14, event=True)
+
+
+@pytest.mark.parametrize("k", [48, 68])
+def test_a_limit_cycle_kept_through_the_held_move_keeps_its_test(k):
+    """Trials of the accuracy grid's cell zeta 0.5, 24 Hz, 20 dB, AR(1), into a 10 % limit cycle
+    (48: the pluck event; 68 too): the check round added the cycle, the held model then moved the
+    release a sample, and the refit from there carried no tests, so the cycle's regime test had
+    no statistic (p = nan) and the channel was a plain ``decay``. The components are tested
+    again on the refit's record."""
+    from accuracy_bench import trial
+
+    cell = dict(zeta=0.5, fn=24.0, snr=20, noise="ar1", drift=0.0, lc=0.1)
+    bench, rec = trial(cell, k)
+    out = bench.run_fpse(rec, with_event=k % 2 == 0)
+    assert out["regime"] == "decay_to_limit_cycle", out
+    assert abs(out["zeta"] - 0.5) < 3 * out["zeta_se"] and abs(out["fn"] - 24.0) < 3 * out["fn_se"]

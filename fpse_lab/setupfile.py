@@ -117,9 +117,17 @@ class Moving(Strict):
 class Rod(Strict):
     """Optional displacer gas-spring rod (eq. 2.25-2.30); absent in the lab rig."""
 
-    diameter_m: NonNegative = Field(0.0, le=MAX_LENGTH_M, description="rod diameter, m (0 = no rod)")
+    diameter_m: NonNegative = Field(0.0, le=MAX_LENGTH_M, json_schema_extra={"anyOf": [{"const": 0}, {"minimum": MIN_LENGTH_M}]},
+                                    description=f"rod diameter, m (0 = no rod; a rod is at least {MIN_LENGTH_M:g} m)")
     spring_volume_m3: Positive = Field(3.18e-5, ge=MIN_VOLUME_M3, le=MAX_VOLUME_M3, description="mean gas-spring volume V_sm, m^3")
     gamma: Positive = Field(1.4, ge=1.0, le=1.7, description="adiabatic exponent of the spring gas (1 isothermal .. 5/3 monatomic), dimensionless")
+
+    @field_validator("diameter_m")
+    @classmethod
+    def _none_or_a_length(cls, value: float) -> float:
+        if 0.0 < value < MIN_LENGTH_M:  # like every length's bound, with 0 for none
+            raise ValueError(f"Input should be 0 (no rod) or greater than or equal to {MIN_LENGTH_M:g}, got {_excerpt(value)}")
+        return value
 
 
 class Cooler(Strict):
@@ -127,7 +135,7 @@ class Cooler(Strict):
 
     flow_area_m2: Positive = Field(ge=MIN_LENGTH_M**2, le=MAX_LENGTH_M**2, description="A_k of eq. 2.43, m^2")
     outer_diameter_m: Positive = Field(ge=MIN_LENGTH_M, le=MAX_LENGTH_M, description="outer diameter of the annulus, m (D_o)")
-    inner_diameter_m: Positive = Field(le=MAX_LENGTH_M, description="inner diameter of the annulus, m (D_i)")
+    inner_diameter_m: Positive = Field(ge=MIN_LENGTH_M, le=MAX_LENGTH_M, description="inner diameter of the annulus, m (D_i)")
     length_m: Positive = Field(ge=MIN_LENGTH_M, le=MAX_LENGTH_M, description="length of the flow passage L, m")
     head_loss: NonNegative = Field(le=1000.0, description="head-loss coefficient k_h, dimensionless")
     fanning_coefficient: Positive = Field(0.0457, ge=1e-3, le=1.0, description="C_f of f_f = C_f Re^n (Martini), dimensionless")

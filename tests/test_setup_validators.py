@@ -72,6 +72,39 @@ def test_the_cooler_annulus_has_its_inner_diameter_below_the_outer():
     assert "must be less than" in refused(edit(("inner_diameter_m: 0.139", "inner_diameter_m: 0.152")), "engine.cooler")
 
 
+def engine_lengths(model=None, path=("engine",)):
+    """Every length of the engine section: its fields in m (``*_m``), as (path, the model that holds it)."""
+    from fpse_lab.setupfile import Engine
+    model = model or Engine
+    for name, field in model.model_fields.items():
+        sub = field.annotation
+        if isinstance(sub, type) and hasattr(sub, "model_fields"):
+            yield from engine_lengths(sub, path + (name,))
+        elif name.endswith("_m") and not name.endswith("_per_m"):
+            yield path + (name,)
+
+
+def test_every_length_of_the_engine_is_at_least_a_tenth_of_a_millimetre():
+    """docs/robustness.md: lengths (magnets, diameters, cooler) are 0.1 mm .. 1 m; a rod is 0 (none) or a length."""
+    import yaml
+    lengths = list(engine_lengths())
+    assert ("engine", "cooler", "inner_diameter_m") in lengths and ("engine", "rod", "diameter_m") in lengths
+    assert len(lengths) >= 10
+    for path in lengths:
+        data = yaml.safe_load(TEXT)
+        node = data
+        for key in path[:-1]:
+            node = node.setdefault(key, {})
+        node[path[-1]] = 5e-5  # 0.05 mm
+        message = refused(yaml.safe_dump(data), ".".join(path))
+        assert "0.0001" in message and "5e-05" in message, message  # the bound and the value, like every length's
+    rod = "  rod: {diameter_m: %s}\n  effective:"
+    assert parse_setup(edit(("  effective:", rod % "0.0"))).engine.rod.diameter_m == 0.0  # no rod
+    assert parse_setup(edit(("  effective:", rod % "1.0e-4"))).engine.rod.diameter_m == 1e-4  # the shortest length
+    refused(edit(("  effective:", rod % "-1.0e-4")), "engine.rod.diameter_m")
+    assert parse_setup(edit(("inner_diameter_m: 0.139", "inner_diameter_m: 1.0e-4"))).engine.cooler.inner_diameter_m == 1e-4
+
+
 def test_profile_temperatures_lie_within_the_limits_edges_included():
     # tec.limits [0, 350] C with setpoint_margin_c 5 C below the trip: setpoints in [0, 345] C
     assert parse_setup(with_profile("{step: ramp, to_c: 345.0, rate_c_per_min: 10}")).profile[0].to_c == 345.0

@@ -936,7 +936,9 @@ def check_simulation(setup: Setup, text: str | None = None, source: str = "<setu
     (finite differences of ``model.engine.make_rhs``) at rest and at the largest pluck's
     displacement and velocity, at every hot-end temperature the run will see, and refuses:
 
-    * a real eigenvalue > 0 at rest: the piston or displacer runs away from equilibrium;
+    * a real eigenvalue > 0 at rest: the piston or displacer runs away from equilibrium (the
+      hint names what pushes it: a negative ``extra_stiffness_n_per_m`` on the piston, or the
+      working gas's pressure on the displacer's rod);
     * a displacement that closes a magnet gap or the working-gas volume (eq. 4.38, 2.18);
     * more than ``MAX_STEPS_PER_SIMULATED_S`` estimated steps per simulated second.
 
@@ -1022,13 +1024,12 @@ def _simulation_failure(engine_cfg: Engine, temps_k, amplitude_m: float, excursi
     def rest_eigenvalues(cfg: Engine, t_h: float) -> np.ndarray:
         return np.linalg.eigvals(jacobian(model.engine_params(cfg, hot_temperature_k=t_h)))
 
-    def runaway(cfg: Engine) -> float:  # the largest real eigenvalue at rest, 1/s
-        worst = 0.0
-        for t_h in temps_k:
-            lam = rest_eigenvalues(cfg, t_h)
-            real = lam[np.abs(lam.imag) <= 1e-9 * np.abs(lam)].real
-            worst = max(worst, float(real.max(initial=0.0)))
-        return worst
+    def runaway_at(cfg: Engine, t_h: float) -> float:  # the largest real eigenvalue at rest, 1/s
+        lam = rest_eigenvalues(cfg, t_h)
+        return float(lam[np.abs(lam.imag) <= 1e-9 * np.abs(lam)].real.max(initial=0.0))
+
+    def runaway(cfg: Engine) -> float:
+        return max(0.0, *(runaway_at(cfg, t_h) for t_h in temps_k))
 
     def closing(cfg: Engine, reach: float) -> float:  # > 1: a displacement of `reach` closes a gap
         worst = 0.0
@@ -1065,11 +1066,23 @@ def _simulation_failure(engine_cfg: Engine, temps_k, amplitude_m: float, excursi
         return max(0.0, *(-float(np.linalg.eigvals(model.linear_stiffness(model.engine_params(cfg, hot_temperature_k=t_h))).real.min())
                           for t_h in temps_k))
 
+    def drives(cfg: Engine) -> str:  # what pushes the engine away from rest, as advice
+        t_h = max(temps_k, key=lambda t: runaway_at(cfg, t))
+        k = model.linear_stiffness(model.engine_params(cfg, hot_temperature_k=t_h))
+        said = []
+        if k[1, 1] < 0:  # the piston's own stiffness: magnets + gas spring (both > 0) + extra_stiffness_n_per_m
+            said.append("the stiffness of the magnets and the gas must outweigh extra_stiffness_n_per_m")
+        if k[0, 0] < 0:  # the displacer's: magnets + the rod's A_r P_m (gamma c - b), eq. 2.28-2.30
+            said.append("the stiffness of the displacer's magnets and its rod's gas spring must outweigh the "
+                        "working gas's pressure on the rod")
+        return "; ".join(said) or ("the working gas couples the displacer and the piston so that each pushes the "
+                                   "other away from rest: the magnets and the damping must outweigh that drive")
+
     rate = runaway(engine_cfg)
     if rate > RUNAWAY_PER_S:
         return (softness if softness(engine_cfg) > 0 else runaway, f"the simulated engine has no equilibrium it returns to (a mode leaves rest at "
                          f"{rate:.3g} 1/s, doubling every {math.log(2) / rate:.2g} s)",
-                "the stiffness of the magnets and the gas must outweigh extra_stiffness_n_per_m")
+                drives(engine_cfg))
     reach = excursion_m if growing(engine_cfg) else amplitude_m
     ratio = closing(engine_cfg, reach)
     if ratio >= 0.9:

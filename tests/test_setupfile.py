@@ -629,6 +629,40 @@ def test_a_runaway_the_gas_drives_is_refused_and_the_drive_blamed():
     assert "lower engine.mean_pressure_pa = 101500" in message  # less gas, less drive
 
 
+def displacer_stiffness(text: str, t_h: float = 588.15) -> float:
+    """k_dd of the displacer alone (N/m) from eq. 4.38 and 2.28-2.30: its magnets' spring rate plus the rod's gas
+    forces, A_r P_m (gamma A_r / V_sm - b); negative when the working gas's pressure on the rod pushes it away."""
+    from fpse_lab.model import magnetic, schmidt
+
+    e = parse_setup(text).engine
+    m = e.displacer.total_mass_kg
+    mag = e.displacer.magnet
+    c = mag.strength_factor * magnetic.force_constant(magnetic.magnetization(mag.flux_density_t, mag.convention),
+                                                      mag.radius_m)
+    k_mag = magnetic.pair_stiffness(magnetic.pair_equilibrium_gap(m, c, mag.thickness_m, e.gravity_m_s2), c,
+                                    mag.thickness_m)
+    a_r = math.pi * e.rod.diameter_m**2 / 4
+    s = schmidt.schmidt_s(e.expansion_volume_m3, e.compression_volume_m3, t_h, e.cold_temperature_k)
+    _, b = schmidt.schmidt_ab(e.piston.area_m2, e.displacer.area_m2, s, t_h, e.cold_temperature_k, a_r)
+    return k_mag + a_r * e.mean_pressure_pa * (e.rod.gamma * a_r / e.rod.spring_volume_m3 - b)
+
+
+@pytest.mark.parametrize("factor", ["0.295", "0.05"])  # held statically by the gas coupling to the piston, or not
+def test_a_runaway_the_rod_drives_names_the_rod_not_a_spring_that_is_not_there(factor):
+    """With a 10 mm rod the working gas's pressure on it makes the displacer's own stiffness negative (-121 N/m at
+    315 C); extra_stiffness_n_per_m is 0 and no part of it, so the hint names the rod."""
+    text = edit("  effective:", "  rod: {diameter_m: 0.01}\n  effective:")
+    text = edit("gas_stiffness_factor: 0.295", f"gas_stiffness_factor: {factor}", text)
+    assert displacer_stiffness(text) < 0 < displacer_stiffness(TEXT)
+    message = simulation_refused(text)
+    assert "the simulated engine has no equilibrium it returns to" in message
+    assert "extra_stiffness_n_per_m" not in message, message
+    assert message.endswith("(the stiffness of the displacer's magnets and its rod's gas spring must outweigh the "
+                            "working gas's pressure on the rod)"), message
+    # the spring's own runaway still blames the spring (test_the_runaway_refusal_is_the_one_the_docs_show)
+    assert displacer_stiffness(edit("extra_stiffness_n_per_m: 0.0", "extra_stiffness_n_per_m: -1000")) > 0
+
+
 def test_the_simulated_engine_runs_at_the_temperatures_the_tec_sets():
     """With the simulated TEC the hot end is at the setpoint, every ramp target and the start temperature;
     engine.hot_temperature_k is for runs without a TEC. Below about 450 K the rod engine decays.

@@ -513,6 +513,24 @@ def test_the_runaway_refusal_is_the_one_the_docs_show():
     assert str(info.value) == f"<setup>: {said}"
 
 
+@pytest.mark.parametrize("name, old, new", [
+    ("soft.yaml", "extra_stiffness_n_per_m: 0.0", "extra_stiffness_n_per_m: -1000"),
+    ("rod.yaml", "  effective:", "  rod: {diameter_m: 0.01}\n  effective:"),
+])
+def test_the_docs_show_what_the_command_prints(name, old, new, tmp_path, monkeypatch, capsys):
+    """docs/robustness.md's check_simulation examples, made from config2 as the docs say and run as they show."""
+    docs = (ROOT / "docs" / "robustness.md").read_text()
+    command = f"$ fpse-lab record --setup {name}\n"
+    shown = docs[docs.index(command) + len(command):].splitlines()[0]
+    text = edit(old, new)
+    with pytest.raises(UserError):  # refused, so the command records nothing
+        check_simulation(parse_setup(text))
+    (tmp_path / name).write_text(text)
+    monkeypatch.chdir(tmp_path)
+    assert main(command.split()[2:]) == 2
+    assert capsys.readouterr().err.strip() == shown
+
+
 def test_a_stiff_engine_is_told_what_to_lower_and_what_to_raise():
     """The overdamped mode's rate is f_l / m_p: lower the damping, or raise either of the piston's masses."""
     text = edit("linear_damping_n_s_per_m: 1.49", "linear_damping_n_s_per_m: 1e4")

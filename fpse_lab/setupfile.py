@@ -24,7 +24,8 @@ What a setup must be (docs/robustness.md lists every range and why):
 
 ``check_simulation(setup)`` is the extra check for a setup about to be simulated: the engine
 must be statically stable and integrable within ``MAX_STEPS_PER_SIMULATED_S`` steps per
-simulated second; its error names the parameter to change.
+simulated second (estimated, and counted on the integrator when the estimate is over); its
+error names the parameter to change.
 """
 
 from __future__ import annotations
@@ -940,7 +941,10 @@ def check_simulation(setup: Setup, text: str | None = None, source: str = "<setu
       hint names what pushes it: a negative ``extra_stiffness_n_per_m`` on the piston, or the
       working gas's pressure on the displacer's rod);
     * a displacement that closes a magnet gap or the working-gas volume (eq. 4.38, 2.18);
-    * more than ``MAX_STEPS_PER_SIMULATED_S`` estimated steps per simulated second.
+    * more than ``MAX_STEPS_PER_SIMULATED_S`` estimated steps per simulated second, when DOP853
+      also takes more than that over the first ``STEP_CHECK_S`` of a free decay from the largest
+      pluck (``_steps_taken``: the estimate is far too high where a fast motion is damped out at
+      once or never made, as through a narrow cooler).
 
     The message names the engine parameter whose change helps most (the largest logarithmic
     sensitivity of the failing quantity) and, given ``text``, its line in the file.
@@ -1002,6 +1006,7 @@ def _probe_excursion_m(setup: Setup) -> float:
 RUNAWAY_PER_S = 0.05  # a real eigenvalue above this (an e-fold in 20 s) is a runaway, below it numerically zero
 _STEPS_PER_RATE_REAL = 1 / 6.0  # DOP853's stability boundary on the negative real axis is ~ -6
 _STEPS_PER_RATE_OSC = 1 / 0.45  # accuracy-limited steps per radian at rtol 1e-10 (measured)
+STEP_CHECK_S = 0.2  # simulated seconds integrated to confirm an estimate over the budget
 
 
 def _jacobian(rhs, y) -> np.ndarray:
@@ -1090,10 +1095,41 @@ def _simulation_failure(engine_cfg: Engine, temps_k, amplitude_m: float, excursi
                 f"a displacement of {reach * 1e3:.3g} mm nearly closes a magnet gap or the working-gas volume "
                 f"(the engine's equations are singular there)", "the run's plucks must stay well inside both")
     n = steps(engine_cfg)
-    if n > MAX_STEPS_PER_SIMULATED_S:
-        return (steps, f"the simulated engine is too stiff to integrate in time: its fastest motion needs about "
-                       f"{n:.3g} integration steps per simulated second",
-                f"the simulated rig takes at most {MAX_STEPS_PER_SIMULATED_S}")
+    if n <= MAX_STEPS_PER_SIMULATED_S:
+        return None
+    taken = _steps_taken(engine_cfg, temps_k, reach)  # the estimate can be far too high: the integrator decides
+    if taken is None:
+        return None
+    return (steps, f"the simulated engine is too stiff to integrate in time: its fastest motion needs about "
+                   f"{n:.3g} integration steps per simulated second ({taken})",
+            f"the simulated rig takes at most {MAX_STEPS_PER_SIMULATED_S}")
+
+
+def _steps_taken(engine_cfg: Engine, temps_k, reach: float) -> str | None:
+    """None if DOP853 integrates the free engine, released from rest at ``+-reach``, in at most
+    ``MAX_STEPS_PER_SIMULATED_S`` steps per simulated second over its first ``STEP_CHECK_S`` at every
+    temperature; else what it took, in words. The simulator's own count, for an engine whose step
+    estimate is over the budget.
+
+    The estimate sets the two pistons' velocities each on its own, the other at rest. Through a
+    narrow cooler that is a flow the engine never makes: the flow loss drags the displacer along
+    with the piston (config2 with a 1e-6 m^2 flow area: 428,000 steps per simulated second
+    estimated, 375 taken). Counting stops at twice the budget, where the simulated rig ends a run.
+    """
+    from .model import engine as model
+    from .model.integrate import IntegrationError, dop853
+
+    budget = MAX_STEPS_PER_SIMULATED_S * STEP_CHECK_S
+    for t_h in temps_k:
+        rhs = model.make_inline_rhs(model.engine_params(engine_cfg, hot_temperature_k=t_h))
+        for x in (reach, -reach):
+            try:
+                sol = dop853(rhs, [0.0, STEP_CHECK_S], [0.0, 0.0, x, 0.0], model.RTOL, model.ATOL, max_steps=int(2 * budget))
+            except IntegrationError as exc:  # the budget exhausted, or the state no longer finite
+                return f"DOP853 stops {exc.t:.3g} s into a free decay: {exc.reason}"
+            taken = len(sol.steps) - 1 + sol.rejected
+            if taken > budget:
+                return f"DOP853 takes {taken / STEP_CHECK_S:.3g} in the first {STEP_CHECK_S:g} s of a free decay"
     return None
 
 

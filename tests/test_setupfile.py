@@ -488,6 +488,13 @@ def test_a_stiff_engine_is_refused_and_the_estimate_is_the_integrators():
             message = simulation_refused(text)
             estimate = float(re.search(r"about ([0-9.e+]+) integration steps", message).group(1))
             assert "engine.load.linear_damping_n_s_per_m = 10000" in message
+            # the integrator confirms it, and stops where the simulated rig would: twice the budget
+            from fpse_lab.setupfile import MAX_STEPS_PER_SIMULATED_S
+            assert steps > 2 * MAX_STEPS_PER_SIMULATED_S
+            stop = re.search(r"\(DOP853 stops ([0-9.e+-]+) s into a free decay: step budget of (\d+) steps exhausted\)",
+                             message)
+            assert int(stop.group(2)) == 2 * MAX_STEPS_PER_SIMULATED_S * 0.2
+            assert float(stop.group(1)) == pytest.approx(int(stop.group(2)) / steps, rel=0.1)
         else:
             assert failure is None
             estimate = damping / 0.0210 / 6.0  # |lambda| = f_l / m_p for the overdamped mode, /6 per step
@@ -540,24 +547,81 @@ def test_a_stiff_engine_is_told_what_to_lower_and_what_to_raise():
                             "0.001 (the simulated rig takes at most 20000)")
 
 
+def free_decay_steps_per_s(text: str, amplitude_m: float = 0.002, t_h: float = 315.0 + 273.15) -> float:
+    """The simulator's truth: DOP853's steps (accepted and rejected) per simulated second over the first 0.2 s of
+    the free engine released from rest at ``amplitude_m``."""
+    from fpse_lab.model import engine, integrate
+
+    p = engine.engine_params(parse_setup(text).engine, hot_temperature_k=t_h)
+    sol = integrate.dop853(engine.make_inline_rhs(p), np.array([0.0, 0.2]), [0, 0, amplitude_m, 0], engine.RTOL, engine.ATOL)
+    return (len(sol.steps) - 1 + sol.rejected) / 0.2
+
+
+def steps_taken(message: str) -> float:
+    return float(re.search(r"DOP853 takes ([0-9.e+]+) in the first 0.2 s of a free decay", message).group(1))
+
+
+LIGHT_LOAD = edit("linear_damping_n_s_per_m: 1.49", "linear_damping_n_s_per_m: 0.1")  # a fast mode rings on
+
+
+def narrow_cooler(area: str, displacer_added_kg: str = "0.1") -> str:
+    """config2 with a cooler of ``area`` m^2 flow area and a displacer carrying ``displacer_added_kg``."""
+    text = edit("flow_area_m2: 0.017671", f"flow_area_m2: {area}")
+    return edit("    added_mass_kg: 0.1        # m_da", f"    added_mass_kg: {displacer_added_kg}", text)
+
+
+@pytest.mark.parametrize("area", ["1.0e-6", "1.0e-8"])  # 1e-8 m^2: the narrowest the schema allows
+def test_a_narrow_cooler_the_integrator_runs_within_the_budget_is_accepted(area, monkeypatch):
+    """The flow loss of a narrow cooler drags the displacer along with the piston, so the flow stays slow; the
+    estimate sets each piston moving with the other at rest, a flow the engine never makes (config2 with 1e-6 m^2:
+    4.3e5 steps per simulated second estimated, ~400 taken). The integrator decides."""
+    from fpse_lab import setupfile
+
+    text = narrow_cooler(area)
+    assert max(free_decay_steps_per_s(text, x) for x in (0.002, -0.002)) < setupfile.MAX_STEPS_PER_SIMULATED_S
+    assert check_simulation(parse_setup(text), text, "sim.yaml") is None
+    monkeypatch.setattr(setupfile, "_steps_taken", lambda *args: "not asked")  # the estimate alone: over the budget
+    assert step_estimate(simulation_refused(text)) > 10 * setupfile.MAX_STEPS_PER_SIMULATED_S
+
+
+def test_a_narrow_cooler_too_stiff_for_the_integrator_is_refused_with_its_count():
+    """1e-8 m^2 and a displacer of 11 g: the flow loss locks it to the piston at ~1.6e5 1/s, over the budget."""
+    from fpse_lab.setupfile import MAX_STEPS_PER_SIMULATED_S
+
+    text = narrow_cooler("1.0e-8", "0.01")
+    truth = free_decay_steps_per_s(text)
+    assert MAX_STEPS_PER_SIMULATED_S < truth < 2 * MAX_STEPS_PER_SIMULATED_S
+    message = simulation_refused(text)
+    assert "the simulated engine is too stiff to integrate in time" in message
+    assert steps_taken(message) == pytest.approx(truth, rel=0.01)
+
+
 def test_a_stiff_oscillation_is_estimated_at_its_frequency():
     """A 1e5 N/m spring on the bare 1 g piston rings at |lambda| = sqrt(k / m) ~ 1e4 1/s: |lambda| / 0.45 steps per
-    simulated second, over the budget; raise the mass, or lower the spring or the area the gas spring acts on.
+    simulated second while it rings. Lightly loaded (0.1 N s/m) it rings on and DOP853 takes more than the budget:
+    raise the mass, or lower the spring or the area the gas spring acts on. Under config2's 1.49 N s/m it is damped
+    out in milliseconds and DOP853 takes a fifth of the budget: the estimate alone would refuse an engine that runs.
     """
     from fpse_lab.model import engine
+    from fpse_lab.setupfile import MAX_STEPS_PER_SIMULATED_S
 
-    text = edit("extra_stiffness_n_per_m: 0.0", "extra_stiffness_n_per_m: 1e5")
+    loaded = edit("extra_stiffness_n_per_m: 0.0", "extra_stiffness_n_per_m: 1e5")
+    loaded = edit("    added_mass_kg: 0.1        # m_pa", "    added_mass_kg: 0.0", loaded)
+    text = edit("extra_stiffness_n_per_m: 0.0", "extra_stiffness_n_per_m: 1e5", LIGHT_LOAD)
     text = edit("    added_mass_kg: 0.1        # m_pa", "    added_mass_kg: 0.0", text)
     message = simulation_refused(text)
     p = engine.engine_params(parse_setup(text).engine, hot_temperature_k=315.0 + 273.15)
     assert step_estimate(message) == pytest.approx(math.sqrt(engine.linear_stiffness(p)[1, 1] / p.m_p) / 0.45, rel=0.01)
+    truth = free_decay_steps_per_s(text)
+    assert truth > MAX_STEPS_PER_SIMULATED_S and steps_taken(message) == pytest.approx(truth, rel=0.01)
     assert message.startswith(f"sim.yaml:{line_of(text, 'mass_kg: 0.001            # m_p')}:")
-    assert message.endswith(": engine.piston.mass_kg = 0.001: the simulated engine is too stiff to integrate in time: "
-                            "its fastest motion needs about 2.22e+04 integration steps per simulated second; raise it, "
-                            "or lower engine.effective.extra_stiffness_n_per_m = 100000, or lower "
+    assert ": engine.piston.mass_kg = 0.001: the simulated engine is too stiff to integrate in time: " in message
+    assert message.endswith("; raise it, or lower engine.effective.extra_stiffness_n_per_m = 100000, or lower "
                             "engine.piston.diameter_m = 0.035 (the simulated rig takes at most 20000)")
     half = edit("extra_stiffness_n_per_m: 1e5", "extra_stiffness_n_per_m: 5e4", text)  # 0.71 x the rate: 15,700
-    assert check_simulation(parse_setup(half)) is None
+    assert check_simulation(parse_setup(half)) is None and free_decay_steps_per_s(half) < MAX_STEPS_PER_SIMULATED_S
+    assert free_decay_steps_per_s(loaded) < MAX_STEPS_PER_SIMULATED_S / 2
+    assert check_simulation(parse_setup(loaded)) is None  # the same estimate (f_l does not enter it), but it runs
 
 
 def test_cubic_damping_is_estimated_at_the_largest_pluck():
@@ -694,12 +758,11 @@ def test_the_simulated_engine_runs_at_the_temperatures_the_tec_sets():
                  edit("ambient_c: 25.0,", "ambient_c: 25.0, initial_c: 315.0,", cold)):
         assert "a displacement of 34 mm nearly closes" in simulation_refused(text)
     # nor does it change any other refusal: a runaway (a spring's, the gas drive's), a gas spring too stiff to
-    # integrate (P_m = 1e8 Pa on the bare piston), a cooler channel too narrow (1e-6 m^2)
+    # integrate (P_m = 1e8 Pa on the bare, lightly loaded piston)
     stiff_gas = edit("mean_pressure_pa: 101500", "mean_pressure_pa: 1e8",
-                     edit("    added_mass_kg: 0.1        # m_pa", "    added_mass_kg: 0.0"))
+                     edit("    added_mass_kg: 0.1        # m_pa", "    added_mass_kg: 0.0", LIGHT_LOAD))
     for text in (edit("extra_stiffness_n_per_m: 0.0", "extra_stiffness_n_per_m: -1000"),
-                 edit("  effective:", "  rod: {diameter_m: 0.01}\n  effective:"), stiff_gas,
-                 edit("flow_area_m2: 0.017671", "flow_area_m2: 1.0e-6")):
+                 edit("  effective:", "  rod: {diameter_m: 0.01}\n  effective:"), stiff_gas):
         elsewhere = edit("hot_temperature_k: 588.0", "hot_temperature_k: 10000", text)
         assert simulation_refused(elsewhere) == simulation_refused(text)
     # a real controller: the check knows only engine.hot_temperature_k

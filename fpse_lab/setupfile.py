@@ -24,7 +24,8 @@ What a setup must be (docs/robustness.md lists every range and why):
 
 ``check_simulation(setup)`` is the extra check for a setup about to be simulated: the engine
 must be statically stable and integrable within ``MAX_STEPS_PER_SIMULATED_S`` steps per
-simulated second; its error names the parameter to change.
+simulated second (estimated, and counted on the integrator when the estimate is over); its
+error names the parameter to change.
 """
 
 from __future__ import annotations
@@ -117,9 +118,17 @@ class Moving(Strict):
 class Rod(Strict):
     """Optional displacer gas-spring rod (eq. 2.25-2.30); absent in the lab rig."""
 
-    diameter_m: NonNegative = Field(0.0, le=MAX_LENGTH_M, description="rod diameter, m (0 = no rod)")
+    diameter_m: NonNegative = Field(0.0, le=MAX_LENGTH_M, json_schema_extra={"anyOf": [{"const": 0}, {"minimum": MIN_LENGTH_M}]},
+                                    description=f"rod diameter, m (0 = no rod; a rod is at least {MIN_LENGTH_M:g} m)")
     spring_volume_m3: Positive = Field(3.18e-5, ge=MIN_VOLUME_M3, le=MAX_VOLUME_M3, description="mean gas-spring volume V_sm, m^3")
     gamma: Positive = Field(1.4, ge=1.0, le=1.7, description="adiabatic exponent of the spring gas (1 isothermal .. 5/3 monatomic), dimensionless")
+
+    @field_validator("diameter_m")
+    @classmethod
+    def _none_or_a_length(cls, value: float) -> float:
+        if 0.0 < value < MIN_LENGTH_M:  # like every length's bound, with 0 for none
+            raise ValueError(f"Input should be 0 (no rod) or greater than or equal to {MIN_LENGTH_M:g}, got {_excerpt(value)}")
+        return value
 
 
 class Cooler(Strict):
@@ -127,7 +136,7 @@ class Cooler(Strict):
 
     flow_area_m2: Positive = Field(ge=MIN_LENGTH_M**2, le=MAX_LENGTH_M**2, description="A_k of eq. 2.43, m^2")
     outer_diameter_m: Positive = Field(ge=MIN_LENGTH_M, le=MAX_LENGTH_M, description="outer diameter of the annulus, m (D_o)")
-    inner_diameter_m: Positive = Field(le=MAX_LENGTH_M, description="inner diameter of the annulus, m (D_i)")
+    inner_diameter_m: Positive = Field(ge=MIN_LENGTH_M, le=MAX_LENGTH_M, description="inner diameter of the annulus, m (D_i)")
     length_m: Positive = Field(ge=MIN_LENGTH_M, le=MAX_LENGTH_M, description="length of the flow passage L, m")
     head_loss: NonNegative = Field(le=1000.0, description="head-loss coefficient k_h, dimensionless")
     fanning_coefficient: Positive = Field(0.0457, ge=1e-3, le=1.0, description="C_f of f_f = C_f Re^n (Martini), dimensionless")
@@ -928,9 +937,14 @@ def check_simulation(setup: Setup, text: str | None = None, source: str = "<setu
     (finite differences of ``model.engine.make_rhs``) at rest and at the largest pluck's
     displacement and velocity, at every hot-end temperature the run will see, and refuses:
 
-    * a real eigenvalue > 0 at rest: the piston or displacer runs away from equilibrium;
+    * a real eigenvalue > 0 at rest: the piston or displacer runs away from equilibrium (the
+      hint names what pushes it: a negative ``extra_stiffness_n_per_m`` on the piston, or the
+      working gas's pressure on the displacer's rod);
     * a displacement that closes a magnet gap or the working-gas volume (eq. 4.38, 2.18);
-    * more than ``MAX_STEPS_PER_SIMULATED_S`` estimated steps per simulated second.
+    * more than ``MAX_STEPS_PER_SIMULATED_S`` estimated steps per simulated second, when DOP853
+      also takes more than that over the first ``STEP_CHECK_S`` of a free decay from the largest
+      pluck (``_steps_taken``: the estimate is far too high where a fast motion is damped out at
+      once or never made, as through a narrow cooler).
 
     The message names the engine parameter whose change helps most (the largest logarithmic
     sensitivity of the failing quantity) and, given ``text``, its line in the file.
@@ -992,6 +1006,7 @@ def _probe_excursion_m(setup: Setup) -> float:
 RUNAWAY_PER_S = 0.05  # a real eigenvalue above this (an e-fold in 20 s) is a runaway, below it numerically zero
 _STEPS_PER_RATE_REAL = 1 / 6.0  # DOP853's stability boundary on the negative real axis is ~ -6
 _STEPS_PER_RATE_OSC = 1 / 0.45  # accuracy-limited steps per radian at rtol 1e-10 (measured)
+STEP_CHECK_S = 0.2  # simulated seconds integrated to confirm an estimate over the budget
 
 
 def _jacobian(rhs, y) -> np.ndarray:
@@ -1014,13 +1029,12 @@ def _simulation_failure(engine_cfg: Engine, temps_k, amplitude_m: float, excursi
     def rest_eigenvalues(cfg: Engine, t_h: float) -> np.ndarray:
         return np.linalg.eigvals(jacobian(model.engine_params(cfg, hot_temperature_k=t_h)))
 
-    def runaway(cfg: Engine) -> float:  # the largest real eigenvalue at rest, 1/s
-        worst = 0.0
-        for t_h in temps_k:
-            lam = rest_eigenvalues(cfg, t_h)
-            real = lam[np.abs(lam.imag) <= 1e-9 * np.abs(lam)].real
-            worst = max(worst, float(real.max(initial=0.0)))
-        return worst
+    def runaway_at(cfg: Engine, t_h: float) -> float:  # the largest real eigenvalue at rest, 1/s
+        lam = rest_eigenvalues(cfg, t_h)
+        return float(lam[np.abs(lam.imag) <= 1e-9 * np.abs(lam)].real.max(initial=0.0))
+
+    def runaway(cfg: Engine) -> float:
+        return max(0.0, *(runaway_at(cfg, t_h) for t_h in temps_k))
 
     def closing(cfg: Engine, reach: float) -> float:  # > 1: a displacement of `reach` closes a gap
         worst = 0.0
@@ -1057,11 +1071,23 @@ def _simulation_failure(engine_cfg: Engine, temps_k, amplitude_m: float, excursi
         return max(0.0, *(-float(np.linalg.eigvals(model.linear_stiffness(model.engine_params(cfg, hot_temperature_k=t_h))).real.min())
                           for t_h in temps_k))
 
+    def drives(cfg: Engine) -> str:  # what pushes the engine away from rest, as advice
+        t_h = max(temps_k, key=lambda t: runaway_at(cfg, t))
+        k = model.linear_stiffness(model.engine_params(cfg, hot_temperature_k=t_h))
+        said = []
+        if k[1, 1] < 0:  # the piston's own stiffness: magnets + gas spring (both > 0) + extra_stiffness_n_per_m
+            said.append("the stiffness of the magnets and the gas must outweigh extra_stiffness_n_per_m")
+        if k[0, 0] < 0:  # the displacer's: magnets + the rod's A_r P_m (gamma c - b), eq. 2.28-2.30
+            said.append("the stiffness of the displacer's magnets and its rod's gas spring must outweigh the "
+                        "working gas's pressure on the rod")
+        return "; ".join(said) or ("the working gas couples the displacer and the piston so that each pushes the "
+                                   "other away from rest: the magnets and the damping must outweigh that drive")
+
     rate = runaway(engine_cfg)
     if rate > RUNAWAY_PER_S:
         return (softness if softness(engine_cfg) > 0 else runaway, f"the simulated engine has no equilibrium it returns to (a mode leaves rest at "
                          f"{rate:.3g} 1/s, doubling every {math.log(2) / rate:.2g} s)",
-                "the stiffness of the magnets and the gas must outweigh extra_stiffness_n_per_m")
+                drives(engine_cfg))
     reach = excursion_m if growing(engine_cfg) else amplitude_m
     ratio = closing(engine_cfg, reach)
     if ratio >= 0.9:
@@ -1069,10 +1095,41 @@ def _simulation_failure(engine_cfg: Engine, temps_k, amplitude_m: float, excursi
                 f"a displacement of {reach * 1e3:.3g} mm nearly closes a magnet gap or the working-gas volume "
                 f"(the engine's equations are singular there)", "the run's plucks must stay well inside both")
     n = steps(engine_cfg)
-    if n > MAX_STEPS_PER_SIMULATED_S:
-        return (steps, f"the simulated engine is too stiff to integrate in time: its fastest motion needs about "
-                       f"{n:.3g} integration steps per simulated second",
-                f"the simulated rig takes at most {MAX_STEPS_PER_SIMULATED_S}")
+    if n <= MAX_STEPS_PER_SIMULATED_S:
+        return None
+    taken = _steps_taken(engine_cfg, temps_k, reach)  # the estimate can be far too high: the integrator decides
+    if taken is None:
+        return None
+    return (steps, f"the simulated engine is too stiff to integrate in time: its fastest motion needs about "
+                   f"{n:.3g} integration steps per simulated second ({taken})",
+            f"the simulated rig takes at most {MAX_STEPS_PER_SIMULATED_S}")
+
+
+def _steps_taken(engine_cfg: Engine, temps_k, reach: float) -> str | None:
+    """None if DOP853 integrates the free engine, released from rest at ``+-reach``, in at most
+    ``MAX_STEPS_PER_SIMULATED_S`` steps per simulated second over its first ``STEP_CHECK_S`` at every
+    temperature; else what it took, in words. The simulator's own count, for an engine whose step
+    estimate is over the budget.
+
+    The estimate sets the two pistons' velocities each on its own, the other at rest. Through a
+    narrow cooler that is a flow the engine never makes: the flow loss drags the displacer along
+    with the piston (config2 with a 1e-6 m^2 flow area: 428,000 steps per simulated second
+    estimated, 375 taken). Counting stops at twice the budget, where the simulated rig ends a run.
+    """
+    from .model import engine as model
+    from .model.integrate import IntegrationError, dop853
+
+    budget = MAX_STEPS_PER_SIMULATED_S * STEP_CHECK_S
+    for t_h in temps_k:
+        rhs = model.make_inline_rhs(model.engine_params(engine_cfg, hot_temperature_k=t_h))
+        for x in (reach, -reach):
+            try:
+                sol = dop853(rhs, [0.0, STEP_CHECK_S], [0.0, 0.0, x, 0.0], model.RTOL, model.ATOL, max_steps=int(2 * budget))
+            except IntegrationError as exc:  # the budget exhausted, or the state no longer finite
+                return f"DOP853 stops {exc.t:.3g} s into a free decay: {exc.reason}"
+            taken = len(sol.steps) - 1 + sol.rejected
+            if taken > budget:
+                return f"DOP853 takes {taken / STEP_CHECK_S:.3g} in the first {STEP_CHECK_S:g} s of a free decay"
     return None
 
 

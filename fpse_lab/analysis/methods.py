@@ -85,6 +85,13 @@ LIMIT_CYCLE_MODEL_ALPHA = 1e-2  # ... but it enters the model already at this le
                                 # decay's own frequency is nearly degenerate with it, and a decay's
                                 # error without a cycle the data hint at would be far too small
 MAX_ROUNDS = 5
+FD_SPREAD = 0.2  # a mode's damped frequency must be known to this fraction of itself ...
+# ... and a decay's beside a limit cycle to this (about three standard errors from zero): the
+# cycle carries the record's frequency, and a heavy decay over in a period at 20 dB has its
+# own frequency to 25-30 % only (zeta 0.5 at 24 Hz in AR(1) noise: its Cramer-Rao error is
+# 10 % at the truth, 28 % at a fit of zeta 0.67), so that the model with the cycle was
+# refused and the cycle left in the residual
+SUSTAINED_FD_SPREAD = 0.34
 KEEP_TESTS = ("wald", "likelihood_ratio")  # the tests that keep a component in the model
 BELOW_NOISE = 3.0  # a decay starts at least this many noise std above it (else it is none)
 
@@ -944,13 +951,15 @@ def _try(t, y, theta0, st: Structure, noise, duration, region=None, iterate: boo
         fit = fit_structure(t, y, theta0, st, noise, iterate=iterate, max_steps=max_steps)
     except (NotIdentifiable, np.linalg.LinAlgError, ValueError):
         return None
-    return fit if _oscillates(fit.mode(primary_mode(fit, duration, region)), duration) else None
+    within = SUSTAINED_FD_SPREAD if st.sustained else FD_SPREAD
+    return fit if _oscillates(fit.mode(primary_mode(fit, duration, region)), duration, within) else None
 
 
-def _oscillates(m: ModeEstimate, duration: float) -> bool:
+def _oscillates(m: ModeEstimate, duration: float, within: float = FD_SPREAD) -> bool:
     """A mode the record determines as an oscillation: zeta below 0.9, at least one damped cycle
-    in the record, and a damped frequency known to 20 %."""
-    return -0.9 < m.zeta < 0.9 and m.fd_hz * duration >= 1 and m.fd_stderr_hz < 0.2 * m.fd_hz
+    in the record, and a damped frequency known to ``within`` of itself (FD_SPREAD; a fit's main
+    mode beside a limit cycle SUSTAINED_FD_SPREAD)."""
+    return -0.9 < m.zeta < 0.9 and m.fd_hz * duration >= 1 and m.fd_stderr_hz < within * m.fd_hz
 
 
 def primary_mode(fit: StructuredFit, duration: float, region=None, by: str = "amplitude") -> int:

@@ -338,3 +338,17 @@ def test_a_limit_cycle_kept_through_the_held_move_keeps_its_test(k):
     out = bench.run_fpse(rec, with_event=k % 2 == 0)
     assert out["regime"] == "decay_to_limit_cycle", out
     assert abs(out["zeta"] - 0.5) < 3 * out["zeta_se"] and abs(out["fn"] - 24.0) < 3 * out["fn_se"]
+
+
+def test_a_heavy_decay_beside_a_limit_cycle_needs_its_frequency_to_a_third_only():
+    """Trial 4 of the same cell (the pluck event): the decay is over in less than a period, and
+    the model with the cycle put its frequency at 19.2 +- 5.4 Hz (28 %): refused as "not an
+    oscillation" (20 % then), so the channel was a plain decay, its residual holding the
+    cycle. Beside a cycle a decay's frequency must be known to a third."""
+    from accuracy_bench import trial
+
+    cell = dict(zeta=0.5, fn=24.0, snr=20, noise="ar1", drift=0.0, lc=0.1)
+    bench, rec = trial(cell, 4)
+    out = bench.run_fpse(rec, with_event=True)
+    assert out["regime"] == "decay_to_limit_cycle", out
+    assert abs(out["zeta"] - 0.5) < 3 * out["zeta_se"] and abs(out["fn"] - 24.0) < 3 * out["fn_se"]

@@ -77,6 +77,7 @@ HOLD_GAIN = 3.84  # the held model's likelihood ratio for a move: its 5 % point 
 HOLD_NOISE = 1.5  # of the innovations' std: how much worse the model from a moved release may fit (``_as_good``)
 MOVING_BEFORE = 1.25  # spread before a release over that after it that means a swing was left out
 SEARCH_GAIN = 10.83  # the searched release's likelihood ratio over the change point's: its 0.1 % point, one dof
+HELD_EARLIER = 0.125  # of a period: the held model's best release that far before the one found
 
 
 class TooShort(NotIdentifiable):
@@ -607,14 +608,15 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
     release = model = None
     if around is not None and safe - 2 * period <= around <= safe + period / 4:
         lo, hi = int(max(0, around - period / 4)), int(min(y.size, around + period / 4))
-        release, model = _release(y, filled, good, lo, hi, period, f, fs / q, noise, max_modes, previous)
+        release, model, unmoved = _release(y, filled, good, lo, hi, period, f, fs / q, noise, max_modes, previous)
         how = "pluck event, refined by the change point"
         if release >= hi - 1:  # the decay starts after the window: the event marks the grab
             release = model = None
     if release is None:
         # the first swing's end, plus the margin or a quarter of it, is after the release too
         ends = [safe] + [e for e in (int(first_swing + margin), int(first_swing + margin / 4)) if e < safe]
-        release, model = _release_before(y, filled, good, ends, period, f, fs / q, noise, max_modes, previous)
+        release, model, unmoved = _release_before(y, filled, good, ends, period, f, fs / q, noise, max_modes,
+                                                  previous)
         how = "change point of the signal" + (f" (the pluck event at {ch.t0_s + event / fs:.4g} s does not mark "
                                               f"the release: a grab?)" if event is not None else "")
     def analysed(release, model, how):
@@ -639,7 +641,8 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
         parts, error = analysed(release, model, how), None
         if parts[0][0].method == "least_squares":
             fd = parts[0][0].chosen.fd_hz
-            if not (fd > 0 and _moving_before(filled, release, fs / q / fd)):
+            if not (fd > 0 and (_moving_before(filled, release, fs / q / fd)
+                                or _held_earlier(unmoved, release, fs / q / fd))):
                 return parts
             against = release  # the searched release only where it fits better
     except NotIdentifiable as exc:
@@ -652,7 +655,7 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
     lo = _after_the_hold(filled, max(0, int(min(first_swing, safe) - 1.5 * longest)), safe, period, noise)
     found = _searched(y, filled, good, lo, safe, longest, fs / q, noise, max_modes, against)
     try:
-        searched = found and analysed(*found, "held model over the first swing, its rates profiled")
+        searched = found and analysed(*found[:2], "held model over the first swing, its rates profiled")
     except NotIdentifiable:
         searched = None
     if searched and searched[0][0].method == "least_squares":
@@ -734,9 +737,9 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
 
     if seed is not None:
         dm = model_from(hi, seed)
-        return (hi, None) if dm is None else _checked(y, good, hi, dm, period, fs, model_from, max_modes, True)
+        return (hi, None, None) if dm is None else _checked(y, good, hi, dm, period, fs, model_from, max_modes, True)
     if hi - lo < 3:
-        return (hi if hi <= lo else lo), None
+        return (hi if hi <= lo else lo), None, None
     lo = _after_the_hold(filled, lo, hi, period, noise)
     # the last decay's model, fitted as it is (its selection runs once, on the record from the
     # release), else one selected here
@@ -744,7 +747,7 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
     selected = not dm
     dm, at = dm or model_from(hi), hi
     if dm is None:
-        return hi, None
+        return hi, None, None
     lo0, hi0 = lo, hi
     seen = {at}
     for _ in range(RELEASE_PASSES):
@@ -773,7 +776,7 @@ def _checked(y: np.ndarray, good: np.ndarray, at: int, dm, period: float, fs: fl
              selected: bool):
     """(release, model): ``at`` moved where the held model fits best (``_held``), and the
     model's selection checked on the record from there (``_release``)."""
-    dm, at = _held(y, good, at, dm, period, fs, model_from)
+    dm, at, unmoved = _held(y, good, at, dm, period, fs, model_from)
     try:  # the model's selection checked on the record from the release (one round: the first
         # swing may show a weak second mode or a drift the shorter record did not)
         checked = decay_model(None, fs, max_modes=max_modes, start=dm, rounds=1 if selected else None)
@@ -781,15 +784,15 @@ def _checked(y: np.ndarray, good: np.ndarray, at: int, dm, period: float, fs: fl
             # it changed: the whole selection, and the release where that model holds
             checked = decay_model(None, fs, max_modes=max_modes, start=checked)
             if checked.fit is not None:
-                moved, to = _held(y, good, at, checked, period, fs, model_from)
+                moved, to, unmoved = _held(y, good, at, checked, period, fs, model_from)
                 if to != at:  # a refit: its components tested again on its record (the regime's test)
                     again = decay_model(None, fs, max_modes=max_modes, start=moved, rounds=1)
                     moved = again if again.fit is not None and again.fit.structure == moved.fit.structure else \
                         replace(moved, tests=checked.tests)
                 checked, at = moved, to
-        return at, checked
+        return at, checked, unmoved
     except NotIdentifiable:
-        return at, dm
+        return at, dm, unmoved
 
 
 def _held(y: np.ndarray, good: np.ndarray, at: int, dm, period: float, fs: float, model_from):
@@ -798,8 +801,11 @@ def _held(y: np.ndarray, good: np.ndarray, at: int, dm, period: float, fs: float
     periods after) if it fits significantly better there (its likelihood ratio, the profile
     cost's drop in noise variances, above HOLD_GAIN) and the model refitted from there fits its
     record about as well (``_as_good``); again until it moves by less than RELEASE_TOLERANCE of
-    a period (HOLD_PASSES at most). Unchanged where the window holds no hold or a NaN."""
+    a period (HOLD_PASSES at most). Unchanged where the window holds no hold or a NaN. Returns
+    (model, release, unmoved): ``unmoved`` the held model's best release where it fit better
+    than at the release found but not significantly, else None (``_held_earlier``)."""
     reach = int(max(4, HOLD_REACH * period))
+    unmoved = None
     for _ in range(HOLD_PASSES):
         lo, hi = max(0, at - reach - 1), int(min(y.size, at + reach + HOLD_WINDOW * period))
         if dm.fit is None or not good[lo:hi].all():
@@ -809,6 +815,7 @@ def _held(y: np.ndarray, good: np.ndarray, at: int, dm, period: float, fs: float
         except np.linalg.LinAlgError:  # a model too far from a hold to profile: the change point's
             held = None
         if held is None or held.index == at or held.gain < HOLD_GAIN:
+            unmoved = held.index if held is not None and held.index != at else None
             break
         # the model refitted from there, or selected again if the refit fails
         refit = model_from(held.index, dm, refit=True) or model_from(held.index, dm.fit)
@@ -818,7 +825,17 @@ def _held(y: np.ndarray, good: np.ndarray, at: int, dm, period: float, fs: float
         dm, at = refit, held.index
         if moved <= RELEASE_TOLERANCE * period:
             break  # as the change point: looked for again only where it moved by more
-    return dm, at
+    return dm, at, unmoved
+
+
+def _held_earlier(unmoved: int | None, release: int, period: float) -> bool:
+    """Whether the held model's best release (``_held``'s ``unmoved``) lies more than
+    HELD_EARLIER of a ``period`` before ``release``, though not significantly better: a heavy
+    decay's release found late, its model from there the limit cycle that follows (one trial at
+    zeta 0.5, 5.6 Hz, 20 dB, AR(1): 30 samples late, the held model's best one sample from the
+    truth with a likelihood ratio of 3.81, and zeta 0.012 +- 0.002 reported), where the release
+    is searched with the rates profiled (``_searched``), which must then fit better by SEARCH_GAIN."""
+    return unmoved is not None and unmoved < release - HELD_EARLIER * period
 
 
 def _as_good(fit, before) -> bool:

@@ -352,3 +352,20 @@ def test_a_heavy_decay_beside_a_limit_cycle_needs_its_frequency_to_a_third_only(
     out = bench.run_fpse(rec, with_event=True)
     assert out["regime"] == "decay_to_limit_cycle", out
     assert abs(out["zeta"] - 0.5) < 3 * out["zeta_se"] and abs(out["fn"] - 24.0) < 3 * out["fn_se"]
+
+
+def test_a_release_found_late_where_the_held_model_points_earlier_is_searched():
+    """Trial 81 of the accuracy grid's cell zeta 0.5, 5.6 Hz, 20 dB, AR(1), into a 10 % limit
+    cycle (no event): the change point's release was 30 samples late, the model from there the
+    cycle taken for a decay (zeta 0.012 +- 0.002, 195 stderr off), and the held model's best
+    release, one sample from the truth, fit better by a likelihood ratio of 3.81 only, short of
+    a move. A held model's best release that far before the one found now sends it to the
+    release search."""
+    from accuracy_bench import trial
+
+    cell = dict(zeta=0.5, fn=5.6, snr=20, noise="ar1", drift=0.0, lc=0.1)
+    bench, rec = trial(cell, 81)
+    out = bench.run_fpse(rec, with_event=False)
+    assert out["regime"] == "decay_to_limit_cycle" and out["searched"], out
+    assert abs(out["discarded"]) <= 5
+    assert abs(out["zeta"] - 0.5) < 3 * out["zeta_se"] and abs(out["fn"] - 5.6) < 3 * out["fn_se"]

@@ -406,6 +406,7 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
     # same signal (a mode at the block-mean rate is a slow exponential, not a fast mode whose
     # amplitude the block means' gain would blow up). Fold every omega into [0, pi / dt].
     folded = theta.copy()
+    folded[1:2 * k:2] = np.abs(theta[1:2 * k:2])  # however the samples are spaced (gaps too): omega >= 0
     if n > 2 and k:
         dt = (t[-1] - t[0]) / (n - 1)
         if dt > 0 and abs((t[1] - t[0]) - dt) <= 1e-6 * dt:

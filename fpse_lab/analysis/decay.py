@@ -313,6 +313,7 @@ def linear_amplitudes(t: np.ndarray, x: np.ndarray, rates: Sequence[tuple[float,
 
 
 STEP_TOL = 1e-6  # stop when a step moves theta by less than 1e-3 of its standard error
+RANK_TOL = 1e-10  # a design column this small beside the largest after QR (relative): the design is rank-deficient
 
 
 def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=None,
@@ -351,6 +352,13 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
         if not np.all(np.isfinite(Pw)):
             return None
         q, r = np.linalg.qr(Pw)
+        d = np.abs(np.diag(r))
+        if d.min() <= RANK_TOL * d.max():  # a zero or repeated column (omega 0, a rate twice): QR's
+            # column for it is an arbitrary unit vector the residual would lose; the column space's
+            # basis from the SVD instead, with r = S V^T on it (q @ r is still the design)
+            u, sv, vt = np.linalg.svd(Pw, full_matrices=False)
+            keep = sv > sv[0] * max(Pw.shape) * np.finfo(float).eps
+            q, r = u[:, keep], sv[keep, None] * vt[keep]
         qty = q.T @ yw
         ew = yw - q @ qty
         return terms, q, r, qty, ew, float(ew @ ew)

@@ -231,10 +231,10 @@ def test_at_omega_zero_the_sine_column_vanishes_and_the_solve_is_least_squares()
     assert np.all(np.isfinite(fit.cov))
 
 
-@pytest.mark.xfail(strict=True, reason="with a zero (or repeated) column of the basis, QR's third column of q is an "
-                                       "arbitrary unit vector: the whitened residual loses that direction and its "
-                                       "sum of squares is low by about 1/N; reported, issue 11")
 def test_at_omega_zero_the_whitened_residual_is_the_residual():
+    """With a zero column (omega 0: the mode's sine), QR's column for it is an arbitrary unit
+    vector, and the residual lost that direction (its sum of squares about 1/N low): the
+    column space's basis comes from the SVD there."""
     t, E, x = overdamped()
     fit = fit_structure(t, x, [3.0, 0.0], Structure(), iterate=False)
     assert fit.whitened_rss == pytest.approx(fit.residual @ fit.residual, rel=1e-9)

@@ -314,7 +314,6 @@ def linear_amplitudes(t: np.ndarray, x: np.ndarray, rates: Sequence[tuple[float,
 
 STEP_TOL = 1e-6  # stop when a step moves theta by less than 1e-3 of its standard error
 RANK_TOL = 1e-10  # a design column this small beside the largest after QR (relative): the design is rank-deficient
-SCALE_FLOOR = 1e-6  # of the largest: the least a parameter's Levenberg-Marquardt damping scale is
 
 
 def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=None,
@@ -380,11 +379,7 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
             A = J.T @ J
             g = J.T @ ew
             scale = np.diag(A).copy()
-            # Marquardt's scaling, floored: a parameter the cost hardly depends on (omega of a
-            # mode near 0) would be damped by nothing, its steps huge and rejected until the
-            # damping stops every parameter
-            top = float(scale.max(initial=0.0))
-            scale = np.maximum(scale, SCALE_FLOOR * top) if top > 0 else np.ones_like(scale)
+            scale[scale <= 0] = 1.0
             s2 = cost / max(n - st.n_params, 1)
             accepted = False
             while nfev < max_nfev:
@@ -408,11 +403,7 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
             cur = new
             lam = max(lam / 10, 1e-12)
             steps += 1
-            # a small step is the minimum only where the Gauss-Newton step from there was small
-            # too: a step damped by several rejections is small for the damping's sake (beside a
-            # mode at omega 0, where the cost is flat in omega, the fit stopped there, its cost 9 %
-            # above the minimum)
-            if (((float(step @ A @ step) <= STEP_TOL * s2 or cost - new[5] <= 1e-14 * cost) and _small(A, g, s2))
+            if (float(step @ A @ step) <= STEP_TOL * s2 or cost - new[5] <= 1e-14 * cost
                     or (max_steps is not None and steps >= max_steps)):
                 converged = True
                 break

@@ -472,3 +472,30 @@ def test_log_decrement_of_unsigned_adc_counts_is_that_of_the_same_numbers_as_flo
     np.testing.assert_array_equal(a.extrema_t_s, b.extrema_t_s)
     assert a.decrement == b.decrement and a.mode == b.mode
 
+
+
+@pytest.mark.xfail(strict=True, reason="Levenberg-Marquardt takes a step its damping made small for convergence: beside a "
+                                       "mode near omega 0 (the cost flat in it) the fit stops above the minimum; "
+                                       "docs/identify.md, 'What does not work yet'")
+@pytest.mark.parametrize("seed", [0, 1, 3, 4])
+def test_beside_a_mode_near_omega_zero_the_fit_reaches_scipys_minimum(seed):
+    """A decay beside a real exponential, the second mode started at omega 0.02 (as a config2
+    sweep's decays at 186 C were, from the last decay's model): the cost is flat in that omega,
+    Marquardt's scaling damps it by nothing, its steps are rejected until the damping stops
+    every parameter, and the small damped step is taken for convergence (three decays gave one
+    zeta to 6 digits; here the cost up to 75 times the minimum)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(161) * 0.007
+    x = 0.3 + np.exp(-7.38 * t) * np.cos(33.2 * t) + 0.05 * np.exp(-11.9 * t) + 2e-6 * rng.standard_normal(t.size)
+    start = [7.36, 33.23, 3.89, 0.0207]
+
+    def projected(theta):
+        cols = [np.ones_like(t)]
+        for s, w in zip(theta[0::2], theta[1::2]):
+            cols += [np.exp(-s * t) * np.cos(w * t), np.exp(-s * t) * np.sin(w * t)]
+        X = np.column_stack(cols)
+        return x - X @ np.linalg.lstsq(X, x, rcond=None)[0]
+
+    best = least_squares(projected, start, x_scale="jac", xtol=1e-12, ftol=1e-14, gtol=1e-14)
+    fit = fit_structure(t, x, start, Structure(0, 2, False))
+    assert fit.whitened_rss <= 2 * best.cost * (1 + 1e-3)

@@ -1,7 +1,7 @@
 """How long a temperature sweep takes on the simulated rig: `fpse-lab sweep ... --no-pace`.
 
 Runs the command line (the public path) on config2 for 100:315:6 with 3 plucks, with the
-defaults (60 C/min ramps, stable within 0.5 C for 10 s) and with the slower 30 C/min / 30 s,
+defaults (30 C/min ramps, stable within 0.5 C for 10 s) and with a 30 s soak at the same rate,
 from the setup's hot start (settled at 315 C) and from a cold start (``sim.thermal.initial_c:
 25``), and prints simulated time, wall time, simulated seconds per wall second and file size.
 Usage: python benchmarks/sweep_time.py
@@ -25,8 +25,8 @@ def main() -> None:
         cold = Path(tmp) / "config2-cold.yaml"
         cold.write_text(CONFIG2.read_text().replace(*COLD))
         for start, setup in (("hot", CONFIG2), ("cold", cold)):
-            for rate, settle in (("60", "10"), ("30", "30")):
-                out = Path(tmp) / f"{start}-{rate}.h5"
+            for rate, settle in (("30", "10"), ("30", "30")):
+                out = Path(tmp) / f"{start}-{rate}-{settle}.h5"
                 t0 = time.perf_counter()
                 subprocess.run([sys.executable, "-m", "fpse_lab", "sweep", "--setup", str(setup), "--temperatures",
                                 "100:315:6", "--plucks", "3", "--rate", rate, "--settle-for", settle, "--no-pace",

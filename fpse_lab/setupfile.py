@@ -53,9 +53,9 @@ NonNegative = Annotated[float, Field(ge=0)]
 
 ABSOLUTE_ZERO_C = -273.15
 #: Ceiling for every temperature the TEC drives, degC: the hot end's hardware and its thermistor.
-#: Glass-bead NTCs (ATC Semitec 104GT-2, the simulated TEC's default) are rated to 300 C and the
-#: lab setups run them to 315 C with limits at 350 C; above 400 C their resistance (tens of ohms)
-#: is lost in the lead resistance and the glass seal fails.
+#: The configs' sensor is a Pt100 RTD (IEC 60751, the simulated TEC's default), run to 315 C with
+#: limits at 350 C; a glass-bead NTC (e.g. ATC Semitec 104GT-2) is rated to 300 C, and above
+#: 400 C its resistance (tens of ohms) is lost in the lead resistance and the glass seal fails.
 MAX_HOT_END_C = 400.0
 MAX_LENGTH_M = 1.0  # a bench-top engine: no part is a metre long ...
 MIN_LENGTH_M = 1e-4  # ... nor thinner than a tenth of a millimetre

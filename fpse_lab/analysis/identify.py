@@ -667,7 +667,7 @@ def _analyze_decay_segment(ch: Channel, seg: Segment, noise_raw: float, events: 
 
 def _searched(y, filled, good, first: int, last: int, period: float, fs: float, noise: float, max_modes: int,
               against: int | None = None):
-    """(release, model) from the release in [first, last] where the held model of one damped
+    """(release, model, unmoved) from the release in [first, last] where the held model of one damped
     mode fits best with its rates profiled (``hold.release_search`` over the envelope's band,
     on the window from half a ``period`` before to HOLD_WINDOW periods after), the
     model selected from there (started from those rates) and the release moved where that
@@ -722,7 +722,8 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
     model on the record from the release (the whole selection, when the model was the last
     decay's, or when that round changes it: then the held model's release again). ``seed``
     (sigma, omega_d): the release is ``hi`` already (``_searched``'s), its model selected from
-    there started from those rates, and only the held model moves it."""
+    there started from those rates, and only the held model moves it. Returns (release, model,
+    unmoved): ``unmoved`` as ``_held`` gives it (None where no held model ran)."""
     def model_from(i, start=None, refit=False, rounds=None):
         clean = runs(good[i:])
         stop = i + clean[0][1] if clean and clean[0][0] == 0 else i
@@ -774,8 +775,9 @@ def _release(y: np.ndarray, filled: np.ndarray, good: np.ndarray, lo: int, hi: i
 
 def _checked(y: np.ndarray, good: np.ndarray, at: int, dm, period: float, fs: float, model_from, max_modes: int,
              selected: bool):
-    """(release, model): ``at`` moved where the held model fits best (``_held``), and the
-    model's selection checked on the record from there (``_release``)."""
+    """(release, model, unmoved): ``at`` moved where the held model fits best (``_held``, whose
+    ``unmoved`` it passes on), and the model's selection checked on the record from there
+    (``_release``)."""
     dm, at, unmoved = _held(y, good, at, dm, period, fs, model_from)
     try:  # the model's selection checked on the record from the release (one round: the first
         # swing may show a weak second mode or a drift the shorter record did not)

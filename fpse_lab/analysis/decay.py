@@ -313,6 +313,7 @@ def linear_amplitudes(t: np.ndarray, x: np.ndarray, rates: Sequence[tuple[float,
 
 
 STEP_TOL = 1e-6  # stop when a step moves theta by less than 1e-3 of its standard error
+SCALE_FLOOR = 1e-6  # no parameter's damping scale below this fraction of the largest one's
 RANK_TOL = 1e-10  # a design column this small beside the largest after QR (relative): the design is rank-deficient
 
 
@@ -321,7 +322,7 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
     """Generalised least squares of structure ``st`` by variable projection (Golub & Pereyra,
     SIAM J. Numer. Anal. 10(2), 1973; Kaufman's Jacobian, BIT 15, 1975): for given nonlinear
     ``theta`` the linear coefficients are a linear least-squares solution, so only theta is
-    iterated, by Levenberg-Marquardt (Marquardt, J. SIAM 11(2), 1963; diagonal scaling) from
+    iterated, by Levenberg-Marquardt (Marquardt, J. SIAM 11(2), 1963; Moré's scaling) from
     ``theta0``, until a step moves theta by less than a thousandth of its standard error.
     ``noise`` is a noise.NoiseModel (None: white): data and model are prewhitened with it. The
     covariance is s_e^2 (J_w^T J_w)^-1 of the full parameter vector (s_e^2 from the whitened
@@ -368,6 +369,7 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
     if cur is None:
         raise NotIdentifiable("least squares: the start is not finite")
     lam = 1e-3
+    largest = None  # each parameter's largest curvature so far (its damping scale)
     converged = not iterate
     steps = 0
     with np.errstate(all="ignore"):
@@ -378,7 +380,14 @@ def fit_structure(t: np.ndarray, y: np.ndarray, theta0, st: Structure, noise=Non
             J = q @ (q.T @ Dw) - Dw  # d ew / d theta (Kaufman)
             A = J.T @ J
             g = J.T @ ew
-            scale = np.diag(A).copy()
+            # Moré's scaling (MINPACK's lmder; Moré, LNM 630, 1978): each parameter damped by the
+            # largest curvature it has had, floored at SCALE_FLOOR of the largest. Scaled by its
+            # curvature of the moment alone, a parameter the cost is flat in (a frequency near
+            # 0) is damped by nothing: its steps are rejected until lambda stops every other
+            # parameter, and the tiny step that then lowers the cost looks like convergence.
+            curvature = np.diag(A)
+            largest = curvature if largest is None else np.fmax(largest, curvature)
+            scale = np.fmax(largest, SCALE_FLOOR * np.nanmax(largest, initial=0.0))
             scale[scale <= 0] = 1.0
             s2 = cost / max(n - st.n_params, 1)
             accepted = False

@@ -989,16 +989,17 @@ def reported_mode(fit: StructuredFit, duration: float, region=None) -> int:
 
 def _primary(fit: StructuredFit, n: int, duration: float, region, by: str) -> int:
     modes = [fit.mode(i) for i in range(n)]
+    within = SUSTAINED_FD_SPREAD if fit.structure.sustained else FD_SPREAD  # as ``_try`` judges it
     return _main_index(modes, [fit.amplitude(i)[0] for i in range(n)], [m.sigma_per_s for m in modes],
-                       duration, region, by)
+                       duration, region, by, within)
 
 
-def _main_index(modes, amplitudes, sigmas, duration: float, region, by: str) -> int:
+def _main_index(modes, amplitudes, sigmas, duration: float, region, by: str, within: float = FD_SPREAD) -> int:
     """Index of the main one of ``modes`` (ModeEstimates with their ``amplitudes`` at t = 0 and
-    decay rates ``sigmas``): of the oscillating modes, inside the spectral peak ``region`` if
-    any is, the largest amplitude (``by="amplitude"``) or energy over ``duration``; 0 if none
-    oscillates."""
-    ok = [_oscillates(m, duration) for m in modes]
+    decay rates ``sigmas``): of the oscillating modes (``_oscillates`` with ``within``), inside
+    the spectral peak ``region`` if any is, the largest amplitude (``by="amplitude"``) or energy
+    over ``duration``; 0 if none oscillates."""
+    ok = [_oscillates(m, duration, within) for m in modes]
     # as ``_choose`` judges a mode: in the region widened by its own bandwidth
     inside = [o and (region is None or _in_region(m, region, widened=True)) for m, o in zip(modes, ok)]
     pool = inside if any(inside) else ok

@@ -474,16 +474,14 @@ def test_log_decrement_of_unsigned_adc_counts_is_that_of_the_same_numbers_as_flo
 
 
 
-@pytest.mark.xfail(strict=True, reason="Levenberg-Marquardt takes a step its damping made small for convergence: beside a "
-                                       "mode near omega 0 (the cost flat in it) the fit stops above the minimum; "
-                                       "docs/identify.md, 'What does not work yet'")
 @pytest.mark.parametrize("seed", [0, 1, 3, 4])
 def test_beside_a_mode_near_omega_zero_the_fit_reaches_scipys_minimum(seed):
     """A decay beside a real exponential, the second mode started at omega 0.02 (as a config2
     sweep's decays at 186 C were, from the last decay's model): the cost is flat in that omega,
-    Marquardt's scaling damps it by nothing, its steps are rejected until the damping stops
-    every parameter, and the small damped step is taken for convergence (three decays gave one
-    zeta to 6 digits; here the cost up to 75 times the minimum)."""
+    scaling by the curvature of the moment damps it by nothing, its steps are rejected until the
+    damping stops every parameter, and the small damped step was taken for convergence (three
+    decays gave one zeta to 6 digits; here the cost stopped up to 75 times above the minimum).
+    Moré's scaling, the largest curvature so far with a floor, reaches the minimum."""
     rng = np.random.default_rng(seed)
     t = np.arange(161) * 0.007
     x = 0.3 + np.exp(-7.38 * t) * np.cos(33.2 * t) + 0.05 * np.exp(-11.9 * t) + 2e-6 * rng.standard_normal(t.size)

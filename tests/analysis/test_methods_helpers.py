@@ -23,7 +23,7 @@ def test_the_reported_mode_is_the_one_that_rings_not_the_largest_at_the_release(
 
     modes = [mode(5.30, 0.218), mode(8.22, 0.80)]
     amplitudes = [2.85e-3, 3.24e-3]
-    fit = SimpleNamespace(structure=SimpleNamespace(n_modes=2), mode=lambda i: modes[i],
+    fit = SimpleNamespace(structure=SimpleNamespace(n_modes=2, sustained=False), mode=lambda i: modes[i],
                           amplitude=lambda i: (amplitudes[i], 1e-6, 0.0))
     region = (0.0, 10.1)
     assert primary_mode(fit, 2.3, region) == 1  # by amplitude: the transient
@@ -52,7 +52,7 @@ def test_the_main_mode_beside_a_limit_cycle_is_judged_by_its_own_bandwidth():
 
     modes = [mode(23.33, 0.0088), mode(20.87, 0.4975)]
     amplitudes = [1.3e-3, 1.0]
-    fit = SimpleNamespace(structure=SimpleNamespace(n_modes=2), mode=lambda i: modes[i],
+    fit = SimpleNamespace(structure=SimpleNamespace(n_modes=2, sustained=False), mode=lambda i: modes[i],
                           amplitude=lambda i: (amplitudes[i], 1e-6, 0.0))
     region = (22.8, 25.4)
     assert not region[0] <= modes[1].fd_hz <= region[1]
@@ -63,6 +63,32 @@ def test_the_main_mode_beside_a_limit_cycle_is_judged_by_its_own_bandwidth():
     # and the main mode the selection builds on (the largest at the release) is the decay too:
     # beside it the remnant, or the cycle fitted as an undamped mode, is a further mode
     assert primary_mode(fit, 2.0, region) == 1
+
+
+def test_beside_a_limit_cycle_the_main_mode_is_judged_as_the_fit_was_accepted():
+    """At 20 dB a zeta-0.5 decay over in a period has its f_d known to 25-30 %: a fit with a
+    limit cycle is accepted when its main mode's f_d is known to a third (SUSTAINED_FD_SPREAD),
+    and the main mode among several is judged the same way. At FD_SPREAD alone the decay
+    would not count as oscillating and a remnant light mode, 0.1 % of its amplitude, would be
+    the main mode of a fit accepted for the decay."""
+    from types import SimpleNamespace
+
+    from fpse_lab.analysis.methods import FD_SPREAD, SUSTAINED_FD_SPREAD, primary_mode, reported_mode
+    from fpse_lab.analysis.modal import ModeEstimate
+
+    def mode(fd, zeta, fd_se):
+        wn = 2 * math.pi * fd / math.sqrt(1 - zeta**2)
+        return ModeEstimate.from_sigma_omega(zeta * wn, 2 * math.pi * fd, [[1e-6, 0], [0, (2 * math.pi * fd_se)**2]])
+
+    modes = [mode(23.33, 0.0088, 0.01), mode(20.87, 0.4975, 0.27 * 20.87)]
+    assert FD_SPREAD * modes[1].fd_hz < modes[1].fd_stderr_hz < SUSTAINED_FD_SPREAD * modes[1].fd_hz
+    amplitudes = [1.3e-3, 1.0]
+    region = (22.8, 25.4)
+    for sustained, main in ((True, 1), (False, 0)):
+        fit = SimpleNamespace(structure=SimpleNamespace(n_modes=2, sustained=sustained), mode=lambda i: modes[i],
+                              amplitude=lambda i: (amplitudes[i], 1e-6, 0.0))
+        assert primary_mode(fit, 2.0, region) == main, sustained
+        assert reported_mode(fit, 2.0, region) == main, sustained
 
 
 def test_a_mode_above_the_nyquist_frequency_is_folded_to_its_alias():

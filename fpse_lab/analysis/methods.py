@@ -67,7 +67,7 @@ from fpse_lab.analysis.decay import (
 from fpse_lab.analysis.dsp import chi2_isf, chi2_logsf, chi2_sf, detrended, median
 from fpse_lab.analysis.hilbert import Backbone, freevib
 from fpse_lab.analysis.modal import ModeEstimate, NotIdentifiable
-from fpse_lab.analysis.noise import NoiseModel, fit_ar, white, whiten
+from fpse_lab.analysis.noise import NoiseModel, block_mean_noise, fit_ar, white, whiten
 from fpse_lab.analysis.segment import block_gain, block_means
 from fpse_lab.analysis.spectrum import (
     HalfPower, Peak, Pencil, PencilMode, half_power, loud_part, matrix_pencil, noise_std, spectral_peak,
@@ -285,6 +285,7 @@ def analyze_decay(x: np.ndarray, sample_rate_hz: float, *, noise: float | None =
     dm = model if model is not None else decay_model(
         x, sample_rate_hz, noise=noise, frequency_hz=frequency_hz, max_modes=max_modes, limit_cycle=limit_cycle,
         start=start)
+    dm = _sample_noise(dm, x)
     if not secondary:
         try:
             a = _analysis(dm, max_modes, False)
@@ -293,6 +294,34 @@ def analyze_decay(x: np.ndarray, sample_rate_hz: float, *, noise: float | None =
         except NotIdentifiable:
             pass
     return _analysis(dm, max_modes, True)
+
+
+def _sample_noise(dm: DecayModel, x: np.ndarray) -> DecayModel:
+    """``dm`` refitted under the noise its input samples ``x`` show: the AR model (BIC) of x's
+    residual from dm's model, as the noise of dm's block means (``noise.block_mean_noise``).
+    Averaging k samples leaves their noise nearly white, and the block means' own AR test, on
+    k times fewer samples, misses the colour that is left: AR(1) noise with a 50 Hz corner at
+    1 kHz, averaged to 38 Hz for a 1.59 Hz decay, is 10 % stronger at 1.59 Hz than over the
+    block band and its means correlate by 0.07 at one lag; taken as white, the decay's errors
+    were 12 % below the Cramer-Rao bound. Unchanged where x's residual is white, where there is
+    no averaging, or where the refit fails."""
+    fit = dm.fit
+    if fit is None or dm.block <= 1:
+        return dm
+    k, nb = dm.block, dm.y.size
+    xx = np.asarray(x, dtype=float)[:nb * k]
+    t_x = (np.arange(xx.size) - (k - 1) / 2) / (dm.sample_rate_hz * k)  # the raw fit's t = 0: the first block's centre
+    fine = fit_ar(xx - dm.raw_fit.predict(t_x), fit.structure.n_params)
+    if fine.white:
+        return dm
+    nm = block_mean_noise(fine, k)
+    if nm.white or _same_noise(nm, fit.noise, nb):
+        return dm
+    t = np.arange(nb) / dm.sample_rate_hz
+    new = _try(t, dm.y, fit.theta, fit.structure, nm, t[-1], dm.peak_region_hz)
+    if new is None:
+        return dm
+    return replace(dm, fit=new, fitted=dm.fitted + (_described(new),))
 
 
 def with_secondary(a: DecayAnalysis) -> DecayAnalysis:

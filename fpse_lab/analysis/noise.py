@@ -21,7 +21,7 @@ residuals are not, the errors are widened to those of the Newey-West sandwich (E
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -143,12 +143,10 @@ def ljung_box(gamma: np.ndarray, n: int, n_params: int = 0, lags: int = LJUNG_BO
 
 
 @lru_cache(maxsize=64)
-def _stationary_start(phi: tuple[float, ...]) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
-    """Predictors of orders 0..p-1 and the relative innovation variances v_k / v_p for the
-    first p samples of a stationary AR(p) process with coefficients ``phi``."""
-    phi = np.asarray(phi, dtype=float)
-    p = phi.size
-    # autocovariances of the AR process with unit innovation variance (Yule-Walker, solved)
+def _unit_autocovariance(phi: tuple[float, ...]) -> np.ndarray:
+    """Autocovariances at lags 0..p of the stationary AR(p) process with coefficients ``phi``
+    and unit innovation variance (the Yule-Walker equations, solved for gamma)."""
+    p = len(phi)
     A = np.zeros((p + 1, p + 1))
     for k in range(p + 1):
         A[k, k] += 1.0
@@ -156,9 +154,48 @@ def _stationary_start(phi: tuple[float, ...]) -> tuple[tuple[np.ndarray, ...], n
             A[k, abs(k - j)] -= phi[j - 1]
     b = np.zeros(p + 1)
     b[0] = 1.0
-    gamma = np.linalg.solve(A, b)
-    phis, v = levinson(gamma, p)
-    return tuple(phis), v / v[p]
+    return np.linalg.solve(A, b)
+
+
+def ar_autocovariance(noise: NoiseModel, max_lag: int) -> np.ndarray:
+    """Autocovariances at lags 0..max_lag of ``noise`` (its AR process: gamma_h = sum_k phi_k
+    gamma_(h-k) beyond lag p)."""
+    phi = np.asarray(noise.coefficients, dtype=float)
+    p = phi.size
+    g = np.zeros(max_lag + 1)
+    first = _unit_autocovariance(tuple(noise.coefficients)) * noise.innovation_std**2
+    g[:min(p, max_lag) + 1] = first[:max_lag + 1]
+    for h in range(p + 1, max_lag + 1):
+        g[h] = phi @ g[h - 1::-1][:p]
+    return g
+
+
+def block_mean_noise(noise: NoiseModel, k: int, max_order: int = MAX_AR_ORDER) -> NoiseModel:
+    """The noise of means of ``k`` consecutive samples of ``noise``, as an AR model of the means:
+    their autocovariances gamma_b(m) = sum_(|d| < k) (k - |d|) gamma(m k + d) / k^2 exactly,
+    then Yule-Walker (Levinson) of the lowest order whose prediction error is within 0.2 % of
+    order ``max_order``'s. White noise stays white (its variance over k)."""
+    if noise.white:
+        scale = math.sqrt(max(k, 1))
+        return replace(noise, std=noise.std / scale, innovation_std=noise.innovation_std / scale)
+    if k <= 1:
+        return noise
+    g = ar_autocovariance(noise, (max_order + 1) * k)
+    d = np.arange(-(k - 1), k)
+    w = (k - np.abs(d)) / k**2
+    gb = np.array([np.sum(w * g[np.abs(m * k + d)]) for m in range(max_order + 1)])
+    phis, v = levinson(gb, max_order)
+    p = next(q for q in range(max_order + 1) if v[q] <= 1.002 * v[max_order])
+    coefficients = tuple(float(c) for c in phis[p])
+    return NoiseModel(math.sqrt(gb[0]), math.sqrt(v[p]), coefficients, noise.ljung_box_p)
+
+
+@lru_cache(maxsize=64)
+def _stationary_start(phi: tuple[float, ...]) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+    """Predictors of orders 0..p-1 and the relative innovation variances v_k / v_p for the
+    first p samples of a stationary AR(p) process with coefficients ``phi``."""
+    phis, v = levinson(_unit_autocovariance(phi), len(phi))
+    return tuple(phis), v / v[len(phi)]
 
 
 def whiten(v: np.ndarray, noise: NoiseModel) -> np.ndarray:

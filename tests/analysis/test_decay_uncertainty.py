@@ -407,3 +407,55 @@ def test_chi2_scaling_widens_an_understated_noise_and_never_narrows_an_overstate
     under = log_decrement(x, FS, noise / 1.25, 5.0, min_snr=12.5)
     assert np.array_equal(under.used, stated.used) and 1 < under.chi2_dof < 2
     assert under.decrement_stderr == pytest.approx(unscaled * math.sqrt(stated.chi2_dof), rel=1e-9)
+
+
+def test_the_noise_of_block_means_is_that_of_the_samples_averaged():
+    """``block_mean_noise`` against a simulation: AR(1) noise with a 50 Hz corner at 1 kHz,
+    averaged over 26 samples (a 1.59 Hz decay's blocks), has the block means' variance and
+    lag-1 autocovariance the model says (within 4 of their sampling errors), and white noise
+    stays white with its variance over k."""
+    from scipy.signal import lfilter
+
+    from fpse_lab.analysis.noise import autocovariance, block_mean_noise, white
+
+    m = ar1_with_corner(1.0, 50.0, 1000.0)
+    b = block_mean_noise(m, 26)
+    rng = np.random.default_rng(3)
+    n_blocks = 100_000
+    x = lfilter([1.0], [1.0, -m.coefficients[0]], m.innovation_std * rng.standard_normal(26 * n_blocks))
+    g = autocovariance(x.reshape(-1, 26).mean(axis=1), 1)
+    se = g[0] * math.sqrt(2 / n_blocks)
+    assert abs(b.std**2 - g[0]) < 4 * se
+    model_g1 = b.std**2 * b.coefficients[0]  # AR(1) of the means: gamma_1 = phi gamma_0
+    assert abs(model_g1 - g[1]) < 4 * g[0] / math.sqrt(n_blocks)
+    assert 0.05 < b.coefficients[0] < 0.09  # the colour left, weak but not nothing
+    w = block_mean_noise(white(2.0), 16)
+    assert w.white and w.std == pytest.approx(0.5)
+
+
+def test_a_decay_in_coloured_noise_averaged_to_blocks_has_errors_at_the_bound_not_below(make):
+    """A 1.59 Hz decay (zeta 0.31) in AR(1) noise with a 50 Hz corner at 1 kHz, 20 dB: block
+    means for 24 a period leave the noise nearly white, and taken as white the least-squares
+    errors of f_n and zeta were 0.84-0.87 of the Cramer-Rao bound of the record (an honest
+    error cannot be smaller). With the block means' noise from the AR model of the samples'
+    own residual (``_sample_noise``) they are at the bound."""
+    from scipy.signal import lfilter
+
+    from fpse_lab.analysis.methods import analyze_decay
+
+    fn, zeta = 1.59, 0.31
+    noise = ar1_with_corner(1 / math.sqrt(2) / 10, 50.0, 1000.0)
+    rng = np.random.default_rng(21)
+    t = np.arange(3000) / 1000.0
+    mode = make.mode(zeta, fn, amplitude=1.0, phase=0.4)
+    ratios = []
+    for _ in range(4):
+        w = lfilter([1.0], [1.0, -noise.coefficients[0]], noise.innovation_std * rng.standard_normal(t.size))
+        x = make.synth(t, 0.7, [mode], 0.0, rng) + w
+        a = analyze_decay(x, 1000.0, frequency_hz=fn)
+        bound = cramer_rao_bound(t, 0.7, [mode], noise.std, noise=noise)[0]
+        m = a.mode("least_squares")
+        ratios.append((m.fn_stderr_hz / bound.fn_stderr_hz, m.zeta_stderr / bound.zeta_stderr))
+    ratios = np.array(ratios)
+    assert a.model.block > 1
+    assert np.all(ratios > 0.93) and np.all(ratios < 1.15), ratios

@@ -33,7 +33,11 @@ Estimators, on the same records:
   whitened with the true coefficient), by scipy's ``least_squares``; its errors from the
   Gauss-Newton covariance scaled by the residual variance. Where even the oracle misses the
   RMSE goal the bound is not attainable there (the estimation is far from linear: a decay over
-  in a period or two), and the goal line says so;
+  in a period or two), and the goal line says so. With a limit cycle, also its likelihood-ratio
+  test of the cycle at the cycle's true frequency (``lc_missed``: trials where its p-value is
+  not below the regime test's ``LIMIT_CYCLE_ALPHA``): where even it misses the cycle in more
+  than 1 % of trials, the regime goal is not attainable at that false-alarm rate, and the goal
+  line says so;
 * ``n4sid``: nfoursid (N4SID, the subspace method of MATLAB's toolbox) from the true release,
   block-averaged to about 20 samples per period, a constant input for the offset, rank 2 (one
   mode; 4 when the cell has a limit cycle); no standard errors.
@@ -81,6 +85,7 @@ from fpse_lab.analysis.channel import ArrayChannel  # noqa: E402
 from fpse_lab.analysis.crb import cramer_rao_bound  # noqa: E402
 from fpse_lab.analysis.decay import DampedSinusoid  # noqa: E402
 from fpse_lab.analysis.identify import identify  # noqa: E402
+from fpse_lab.analysis.methods import LIMIT_CYCLE_ALPHA  # noqa: E402
 from fpse_lab.analysis.modal import ModeEstimate  # noqa: E402
 from fpse_lab.analysis.noise import ar1_with_corner, white  # noqa: E402
 
@@ -250,7 +255,26 @@ def run_oracle(rec: dict, cell: dict) -> dict:
     cov = np.linalg.pinv(r.jac.T @ r.jac) * float(r.fun @ r.fun) / dof
     i, j = free.index(4), free.index(5)
     me = ModeEstimate.from_sigma_omega(r.x[i], abs(r.x[j]), cov[np.ix_([i, j], [i, j])])
-    return {"zeta": me.zeta, "zeta_se": me.zeta_stderr, "fn": me.fn_hz, "fn_se": me.fn_stderr_hz}
+    out = {"zeta": me.zeta, "zeta_se": me.zeta_stderr, "fn": me.fn_hz, "fn_se": me.fn_stderr_hz}
+    if truth[6]:
+        # The oracle's likelihood-ratio test of the limit cycle at its true frequency (2 dof: its
+        # amplitude and phase), the rest fitted from the truth with and without it: no search for
+        # the cycle's frequency, no look-elsewhere factor. At the same false-alarm rate, the test
+        # to beat.
+        def refit(params):
+            def res(q):
+                p = p0.copy()
+                p[params] = q
+                return whitened(y - model(p))
+            return least_squares(res, p0[params], method="lm", x_scale="jac").fun
+
+        with_cycle = refit([q for q in free if q != 8])
+        p0[6] = 0.0
+        without = refit([q for q in free if q not in (6, 7, 8)])
+        rss = float(with_cycle @ with_cycle)
+        stat = (float(without @ without) - rss) / (rss / max(y.size - len(free) + 1, 1))
+        out["lc_p"] = math.exp(-max(stat, 0.0) / 2)  # chi-square survival function, 2 dof
+    return out
 
 
 def run_n4sid(rec: dict, cell: dict) -> dict:
@@ -329,6 +353,9 @@ def _stats(rows: list[dict], cell: dict, crb) -> dict:
     if rows and "regime" in rows[0] or any("regime" in r for r in rows):
         out["wrong_regime"] = sum(1 for r in rows if r.get("regime") != want)
         out["regimes"] = sorted({str(r.get("regime")) for r in rows if r.get("regime") != want})
+    lc_p = [r["lc_p"] for r in ok if "lc_p" in r]
+    if lc_p:  # the oracle's test of the cycle at the regime test's false-alarm rate
+        out["lc_missed"] = sum(1 for p in lc_p if not p < LIMIT_CYCLE_ALPHA) + out["failed"]
     disc = [r["discarded"] for r in ok if "discarded" in r]
     out["searched"] = sum(1 for r in ok if r.get("searched"))  # releases searched with the rates (identify)
     out["discarded_median"] = float(np.median(disc)) if disc else None
@@ -425,7 +452,13 @@ def goals(cells: list[dict]) -> list[str]:
                 if r is not None and pr is not None and r - 2 * se > pr + 2 * pse:
                     lines.append(f"BEHIND {q} RMSE {r:.2f} x CRB, {peer} {pr:.2f}: {key}")
         if s.get("wrong_regime", 0) > 0.01 * c["trials"]:
-            lines.append(f"MISSED wrong regime in {s['wrong_regime']} of {c['trials']} ({', '.join(s['regimes'])}): {key}")
+            missed = c["stats"].get("oracle", {}).get("lc_missed")
+            note = ""
+            if missed is not None:
+                note = (f" (the oracle's test misses the cycle in {missed}: not attainable at the regime's "
+                        f"false-alarm rate)" if missed > 0.01 * c["trials"] else f" (the oracle's test misses {missed})")
+            lines.append(f"MISSED wrong regime in {s['wrong_regime']} of {c['trials']} ({', '.join(s['regimes'])})"
+                         f"{note}: {key}")
     return lines
 
 

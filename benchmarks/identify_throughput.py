@@ -19,7 +19,10 @@ Measured, in the same run:
   accuracy);
 
 each alone and with ``--load N`` busy processes (pure-Python loops, one per core) running
-beside it, so the ratio loaded / alone is measured on the same machine in the same minute.
+beside it, so the ratio loaded / alone is measured on the same machine in the same minute;
+and a fixed single-threaded CPU loop the same way, the floor of that ratio for any
+single-threaded program (with N busy processes on C cores each runnable one gets about
+C / (N + 1) of a core: 1.5x for two on two).
 
     python benchmarks/identify_throughput.py [--minutes 10] [--rate 10000] [--load 2] [--repeat 1]
 
@@ -168,6 +171,15 @@ def minimal_pipeline(path: Path, releases: np.ndarray) -> tuple[float, list[tupl
     return time.perf_counter() - t0, out
 
 
+def cpu_loop(n: int = 3_000_000) -> float:
+    """Wall time of a fixed single-threaded CPU-bound loop: the floor of any single-threaded
+    program's loaded / alone ratio on this machine (with N busy processes on C cores, a
+    runnable process gets about C / (N + 1) of a core)."""
+    t0 = time.perf_counter()
+    sum(i * i for i in range(n))
+    return time.perf_counter() - t0
+
+
 def _spin(stop):
     while not stop.is_set():
         sum(i * i for i in range(10_000))
@@ -218,7 +230,10 @@ def main():
                   f"(peak RSS {rss:.0f} MB); minimal pipeline {best_min:.2f} s = {n / best_min / 1e6:.2f} M samples/s; "
                   f"identify / minimal {best_cli / best_min:.2f}")
         (a_cli, a_min, *_), (l_cli, l_min, *_) = rows.values()
-        print(f"loaded / alone: identify {l_cli / a_cli:.2f}x, minimal pipeline {l_min / a_min:.2f}x")
+        a_loop = min(cpu_loop() for _ in range(3))
+        l_loop = min(with_load(args.load, cpu_loop) for _ in range(3))
+        print(f"loaded / alone: identify {l_cli / a_cli:.2f}x, minimal pipeline {l_min / a_min:.2f}x, "
+              f"a single-threaded CPU loop {l_loop / a_loop:.2f}x (the floor for any single-threaded program)")
         _, _, _, result, fits = rows["alone"]
     ch = result["channels"]["x_p"]
     decays = [s for s in ch["segments"] if s["regime"] == "decay" and s.get("decay")]

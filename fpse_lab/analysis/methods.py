@@ -67,7 +67,7 @@ from fpse_lab.analysis.decay import (
 from fpse_lab.analysis.dsp import chi2_isf, chi2_logsf, chi2_sf, detrended, median
 from fpse_lab.analysis.hilbert import Backbone, freevib
 from fpse_lab.analysis.modal import ModeEstimate, NotIdentifiable
-from fpse_lab.analysis.noise import NoiseModel, block_mean_noise, fit_ar, white, whiten
+from fpse_lab.analysis.noise import NoiseModel, block_mean_noise, fit_ar, plainly_white, white, whiten
 from fpse_lab.analysis.segment import block_gain, block_means
 from fpse_lab.analysis.spectrum import (
     HalfPower, Peak, Pencil, PencilMode, half_power, loud_part, matrix_pencil, noise_std, spectral_peak,
@@ -311,7 +311,10 @@ def _sample_noise(dm: DecayModel, x: np.ndarray) -> DecayModel:
     k, nb = dm.block, dm.y.size
     xx = np.asarray(x, dtype=float)[:nb * k]
     t_x = (np.arange(xx.size) - (k - 1) / 2) / (dm.sample_rate_hz * k)  # the raw fit's t = 0: the first block's centre
-    fine = fit_ar(xx - dm.raw_fit.predict(t_x), fit.structure.n_params)
+    e = xx - dm.raw_fit.predict(t_x)
+    if plainly_white(e):
+        return dm
+    fine = fit_ar(e, fit.structure.n_params)
     if fine.white:
         return dm
     nm = block_mean_noise(fine, k)

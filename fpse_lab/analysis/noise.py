@@ -132,6 +132,23 @@ def fit_ar(residual: np.ndarray, n_params: int = 0, max_order: int = MAX_AR_ORDE
     return NoiseModel(math.sqrt(innov / (v[p] / gamma[0])), math.sqrt(innov), tuple(float(c) for c in phi), p_white)
 
 
+def plainly_white(r: np.ndarray, lags: int = MAX_AR_ORDER) -> bool:
+    """Whether no sample autocorrelation of ``r`` at lags 1..``lags`` reaches 0.8 sqrt(ln(n) / n):
+    ``fit_ar``'s BIC adds an order only for a partial autocorrelation beyond sqrt(ln(n) / n), so
+    where this holds it would choose white noise but for a rare case (a few dot products, not
+    its FFT: the check of every decay's samples costs little)."""
+    r = np.asarray(r, dtype=float)
+    n = r.size
+    if n < 3:
+        return True
+    r = r - r.mean()
+    g0 = float(r @ r)
+    if g0 <= 0:
+        return True
+    limit = 0.8 * math.sqrt(math.log(n) / n) * g0
+    return all(abs(float(r[h:] @ r[:-h])) < limit for h in range(1, min(lags, n - 1) + 1))
+
+
 def ljung_box(gamma: np.ndarray, n: int, n_params: int = 0, lags: int = LJUNG_BOX_LAGS) -> float:
     """p-value of the Ljung-Box test that a series with autocovariances ``gamma`` is white."""
     h = int(min(lags, gamma.size - 1, n // 5))

@@ -459,3 +459,22 @@ def test_a_decay_in_coloured_noise_averaged_to_blocks_has_errors_at_the_bound_no
     ratios = np.array(ratios)
     assert a.model.block > 1
     assert np.all(ratios > 0.93) and np.all(ratios < 1.15), ratios
+
+
+def test_plainly_white_never_skips_colour_the_ar_fit_would_find():
+    """``plainly_white`` (a few autocorrelations, the cheap check of every decay's samples) says
+    white only where ``fit_ar``'s BIC chooses white too: on white, weakly and clearly coloured
+    series of 300-9000 samples; it says coloured for AR(1) noise with a 50 Hz corner."""
+    from scipy.signal import lfilter
+
+    from fpse_lab.analysis.noise import fit_ar, plainly_white
+
+    rng = np.random.default_rng(8)
+    for phi in (0.0, 0.02, 0.05, 0.1, -0.05):
+        for _ in range(40):
+            r = lfilter([1.0], [1.0, -phi], rng.standard_normal(int(rng.integers(300, 9000))))
+            if plainly_white(r):
+                assert fit_ar(r).white, (phi, r.size)
+    ar1 = ar1_with_corner(1.0, 50.0, 1000.0)
+    assert not any(plainly_white(lfilter([1.0], [1.0, -ar1.coefficients[0]], rng.standard_normal(2000)))
+                   for _ in range(20))

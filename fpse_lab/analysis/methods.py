@@ -92,6 +92,7 @@ FD_SPREAD = 0.2  # a mode's damped frequency must be known to this fraction of i
 # 10 % at the truth, 28 % at a fit of zeta 0.67), so that the model with the cycle was
 # refused and the cycle left in the residual
 SUSTAINED_FD_SPREAD = 0.34
+SAMPLE_NOISE_SAMPLES = 2048  # the input samples whose residual gives the block means' noise (_sample_noise)
 KEEP_TESTS = ("wald", "likelihood_ratio")  # the tests that keep a component in the model
 BELOW_NOISE = 3.0  # a decay starts at least this many noise std above it (else it is none)
 
@@ -303,13 +304,14 @@ def _sample_noise(dm: DecayModel, x: np.ndarray) -> DecayModel:
     k times fewer samples, misses the colour that is left: AR(1) noise with a 50 Hz corner at
     1 kHz, averaged to 38 Hz for a 1.59 Hz decay, is 10 % stronger at 1.59 Hz than over the
     block band and its means correlate by 0.07 at one lag; taken as white, the decay's errors
-    were 12 % below the Cramer-Rao bound. Unchanged where x's residual is white, where there is
-    no averaging, or where the refit fails."""
+    were 12 % below the Cramer-Rao bound. From the first SAMPLE_NOISE_SAMPLES samples (an AR
+    coefficient to about 0.02; the model at every sample costs more than the rest of the check).
+    Unchanged where x's residual is white, where there is no averaging, or where the refit fails."""
     fit = dm.fit
     if fit is None or dm.block <= 1:
         return dm
     k, nb = dm.block, dm.y.size
-    xx = np.asarray(x, dtype=float)[:nb * k]
+    xx = np.asarray(x, dtype=float)[:min(nb * k, SAMPLE_NOISE_SAMPLES)]
     t_x = (np.arange(xx.size) - (k - 1) / 2) / (dm.sample_rate_hz * k)  # the raw fit's t = 0: the first block's centre
     e = xx - dm.raw_fit.predict(t_x)
     if plainly_white(e):

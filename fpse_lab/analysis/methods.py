@@ -326,7 +326,7 @@ def _sample_noise(dm: DecayModel, x: np.ndarray) -> DecayModel:
     new = _try(t, dm.y, fit.theta, fit.structure, nm, t[-1], dm.peak_region_hz)
     if new is None:
         return dm
-    return replace(dm, fit=new, fitted=dm.fitted + (_described(new),))
+    return replace(dm, fit=_degenerate_cycle(t, dm.y, new, dm.peak_region_hz), fitted=dm.fitted + (_described(new),))
 
 
 def with_secondary(a: DecayAnalysis) -> DecayAnalysis:

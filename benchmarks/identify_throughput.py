@@ -20,9 +20,8 @@ Measured, in the same run:
 
 each alone and with ``--load N`` busy processes (pure-Python loops, one per core) running
 beside it, so the ratio loaded / alone is measured on the same machine in the same minute;
-and a fixed single-threaded CPU loop the same way, the floor of that ratio for any
-single-threaded program (with N busy processes on C cores each runnable one gets about
-C / (N + 1) of a core: 1.5x for two on two).
+and a fixed single-threaded CPU loop the same way: what the load costs a program that only
+computes (``cpu_loop``).
 
     python benchmarks/identify_throughput.py [--minutes 10] [--rate 10000] [--load 2] [--repeat 1]
 
@@ -172,9 +171,10 @@ def minimal_pipeline(path: Path, releases: np.ndarray) -> tuple[float, list[tupl
 
 
 def cpu_loop(n: int = 3_000_000) -> float:
-    """Wall time of a fixed single-threaded CPU-bound loop: the floor of any single-threaded
-    program's loaded / alone ratio on this machine (with N busy processes on C cores, a
-    runnable process gets about C / (N + 1) of a core)."""
+    """Wall time of a fixed single-threaded CPU-bound loop: its loaded / alone ratio is what the
+    load costs a program that only computes, on this machine in this minute (with N busy
+    processes on C cores a fair scheduler gives each about C / (N + 1) of a core: 1.5x for two
+    on two; a virtual machine's cores may share more than that)."""
     t0 = time.perf_counter()
     sum(i * i for i in range(n))
     return time.perf_counter() - t0
@@ -233,7 +233,7 @@ def main():
         a_loop = min(cpu_loop() for _ in range(3))
         l_loop = min(with_load(args.load, cpu_loop) for _ in range(3))
         print(f"loaded / alone: identify {l_cli / a_cli:.2f}x, minimal pipeline {l_min / a_min:.2f}x, "
-              f"a single-threaded CPU loop {l_loop / a_loop:.2f}x (the floor for any single-threaded program)")
+              f"a single-threaded CPU loop {l_loop / a_loop:.2f}x (what the load costs a program that only computes)")
         _, _, _, result, fits = rows["alone"]
     ch = result["channels"]["x_p"]
     decays = [s for s in ch["segments"] if s["regime"] == "decay" and s.get("decay")]

@@ -697,8 +697,16 @@ def _check_graph(root) -> None:
             problem("an alias refers to a value that contains it (a recursive structure)", node)
         if isinstance(node, yaml.MappingNode):
             seen: dict[str, yaml.Node] = {}
+            merge = None
             for k, _ in node.value:
-                if isinstance(k, yaml.ScalarNode) and k.tag != "tag:yaml.org,2002:merge":
+                if isinstance(k, yaml.ScalarNode) and k.tag == "tag:yaml.org,2002:merge":
+                    # two merge keys are a repeated key too: PyYAML up to 6.0.3 merged both, 6.0.5
+                    # keeps the last (the first mapping's keys silently gone); one key merges several
+                    if merge is not None:
+                        problem(f"duplicate merge key << (first at line {merge.start_mark.line + 1}); merge several "
+                                f"mappings with one: <<: [*a, *b]", k)
+                    merge = k
+                elif isinstance(k, yaml.ScalarNode):
                     if k.value in seen:
                         problem(f"duplicate key {_excerpt(k.value)} (first at line {seen[k.value].start_mark.line + 1})", k)
                     seen[k.value] = k

@@ -362,14 +362,19 @@ def test_a_repeated_key_is_pointed_at_where_it_is_repeated():
                              f"(first at line {line_of(TEXT, 'name: config2')})")
 
 
-def test_yaml_merge_keys_share_values_and_are_not_repeated_keys():
-    """The piston's magnet is the displacer's, merged in (two merge keys in a mapping are two merges, not a repeated
-    key)."""
+def test_yaml_merge_keys_share_values_and_two_in_one_mapping_are_a_repeated_key():
+    """The piston's magnet is the displacer's, merged in: one merge key, several mappings in a list. Two merge keys
+    in one mapping are refused as a repeated key, naming both lines: PyYAML up to 6.0.3 merged both, 6.0.5 keeps the
+    last (the displacer's magnet silently gone), so a setup would mean different things on different machines."""
     magnet = "magnet: {flux_density_t: 1.32, radius_m: 0.0254, thickness_m: 0.003175, convention: thesis}"
     text = TEXT.replace(magnet, "magnet: &magnet " + magnet.removeprefix("magnet: "), 1)
-    text = edit(magnet, "magnet: {<<: *magnet, <<: {strength_factor: 1.0}}", text)
-    setup = parse_setup(text)
+    setup = parse_setup(edit(magnet, "magnet: {<<: [*magnet, {strength_factor: 1.0}]}", text))
     assert setup.engine.piston.magnet == setup.engine.displacer.magnet
+    twice = edit(magnet, "magnet: {<<: *magnet, <<: {strength_factor: 1.0}}", text)
+    line = next(i for i, t in enumerate(twice.splitlines(), 1) if "<<: *magnet, <<:" in t)
+    message = refused(twice)
+    assert message.startswith(f"s.yaml:{line}:") and "duplicate merge key <<" in message, message
+    assert f"(first at line {line})" in message and "<<: [*a, *b]" in message
 
 
 @pytest.mark.parametrize("text, message", [

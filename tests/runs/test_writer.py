@@ -149,7 +149,6 @@ def test_events_are_a_plain_table_on_a_netcdf_dimension(finished_run):
 
 def test_a_signal_during_a_flush_arrives_after_it(tmp_path):
     """SIGINT is held back while the writer appends: never a blank row, the interrupt comes after."""
-    import os
     import signal
 
     writer = RunWriter(tmp_path / "run.h5")
@@ -162,7 +161,10 @@ def test_a_signal_during_a_flush_arrives_after_it(tmp_path):
         n = ds.shape[0] if length is None else length
         ds.resize((n + len(values),))
         if not calls:
-            os.kill(os.getpid(), signal.SIGINT)  # between the resize and the assignment
+            # between the resize and the assignment; raised in this thread (os.kill of the process
+            # may land in another thread, its handler then runs a few bytecodes later: once in CI
+            # after the hold had ended, a KeyboardInterrupt out of place and "DID NOT RAISE" here)
+            signal.raise_signal(signal.SIGINT)
         calls.append(ds.name)
         ds[n:] = values
         return n + len(values)

@@ -240,15 +240,18 @@ def run_oracle(rec: dict, cell: dict) -> dict:
         return c + d * t + a * np.exp(-s * t) * np.cos(wd * t - ph) + b * np.cos(wl * t - psi)
 
     free = [0, 2, 3, 4, 5] + ([1] if truth[1] else []) + ([6, 7, 8] if truth[6] else [])
+
+    def fitted(params, base):
+        """least_squares of ``params`` (indices into the parameter vector) from ``base``, the rest held there."""
+        def resid(q):
+            p = base.copy()
+            p[params] = q
+            return whitened(y - model(p))
+        return least_squares(resid, base[params], method="lm", x_scale="jac")
+
     p0 = np.array(truth, dtype=float)
-
-    def resid(q):
-        p = p0.copy()
-        p[free] = q
-        return whitened(y - model(p))
-
     try:
-        r = least_squares(resid, p0[free], method="lm", x_scale="jac")
+        r = fitted(free, p0)
     except Exception as exc:  # noqa: BLE001 - a failure is a result
         return {"failed": str(exc)}
     dof = max(y.size - len(free), 1)
@@ -261,16 +264,11 @@ def run_oracle(rec: dict, cell: dict) -> dict:
         # amplitude and phase), the rest fitted from the truth with and without it: no search for
         # the cycle's frequency, no look-elsewhere factor. At the same false-alarm rate, the test
         # to beat.
-        def refit(params):
-            def res(q):
-                p = p0.copy()
-                p[params] = q
-                return whitened(y - model(p))
-            return least_squares(res, p0[params], method="lm", x_scale="jac").fun
-
-        with_cycle = refit([q for q in free if q != 8])
-        p0[6] = 0.0
-        without = refit([q for q in free if q not in (6, 7, 8)])
+        try:
+            with_cycle = fitted([q for q in free if q != 8], p0).fun
+            without = fitted([q for q in free if q not in (6, 7, 8)], np.where(np.arange(p0.size) == 6, 0.0, p0)).fun
+        except Exception:  # noqa: BLE001 - no test then: ``lc_missed`` counts the trial as missed
+            return out
         rss = float(with_cycle @ with_cycle)
         stat = (float(without @ without) - rss) / (rss / max(y.size - len(free) + 1, 1))
         out["lc_p"] = math.exp(-max(stat, 0.0) / 2)  # chi-square survival function, 2 dof
@@ -354,8 +352,8 @@ def _stats(rows: list[dict], cell: dict, crb) -> dict:
         out["wrong_regime"] = sum(1 for r in rows if r.get("regime") != want)
         out["regimes"] = sorted({str(r.get("regime")) for r in rows if r.get("regime") != want})
     lc_p = [r["lc_p"] for r in ok if "lc_p" in r]
-    if lc_p:  # the oracle's test of the cycle at the regime test's false-alarm rate
-        out["lc_missed"] = sum(1 for p in lc_p if not p < LIMIT_CYCLE_ALPHA) + out["failed"]
+    if lc_p:  # the oracle's test of the cycle at the regime test's false-alarm rate (untested trials: missed)
+        out["lc_missed"] = len(rows) - sum(1 for p in lc_p if p < LIMIT_CYCLE_ALPHA)
     disc = [r["discarded"] for r in ok if "discarded" in r]
     out["searched"] = sum(1 for r in ok if r.get("searched"))  # releases searched with the rates (identify)
     out["discarded_median"] = float(np.median(disc)) if disc else None
